@@ -1,0 +1,142 @@
+"""Run any plant over several trials and record the trajectories (thesis Secs. 3.2, 4.3.3, 5.2.1).
+
+:func:`collect` is generic over :class:`softkoop.systems.Plant`. It uses two optional plant hooks
+when they exist:
+
+* ``plant.sample_initial(rng) -> dict``: keyword arguments of ``plant.reset`` for a random initial
+  condition (used when ``randomize_initial=True``);
+* ``plant.simulate(u, **reset_kwargs) -> Trajectory``: a fast whole-trajectory path (used instead
+  of a Python loop over ``plant.step`` when present);
+
+and records the load in ``Trajectory.w`` when the plant has a ``w`` attribute (the current load) or a
+load is passed.
+"""
+from __future__ import annotations
+
+import inspect
+import logging
+from typing import Callable
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from ._validation import as_array, as_matrix, check_int, check_positive
+from .inputs import as_generator
+from .trajectory import Trajectory
+
+__all__ = ["collect", "run_trial"]
+
+log = logging.getLogger(__name__)
+
+InputSource = Callable[[np.random.Generator, int], np.ndarray]
+
+
+def _reset_accepts_w(plant) -> bool:
+    try:
+        params = inspect.signature(plant.reset).parameters
+    except (TypeError, ValueError):
+        return False
+    return "w" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
+
+
+def run_trial(plant, u, reset_kwargs: dict | None = None) -> Trajectory:
+    """Reset ``plant`` with ``reset_kwargs`` and apply ``u (T, m)``; ``y[k+1]`` responds to ``u[k]``.
+
+    Uses ``plant.simulate`` when the plant has one, else a loop over ``plant.step``.
+    """
+    u = as_matrix("u", u, plant.n_inputs)
+    if u.shape[0] < 2:
+        raise ValueError(f"u: expected at least 2 rows (one step), received shape {u.shape}")
+    reset_kwargs = dict(reset_kwargs or {})
+    if callable(getattr(plant, "simulate", None)):
+        traj = plant.simulate(u, **reset_kwargs)
+        if not isinstance(traj, Trajectory):
+            raise TypeError(f"plant.simulate: expected a Trajectory, received {type(traj).__name__}")
+        return traj
+    y = np.empty((u.shape[0], plant.n_outputs))
+    y[0] = plant.reset(**reset_kwargs)
+    for k in range(u.shape[0] - 1):
+        y[k + 1] = plant.step(u[k])
+    t = plant.Ts * np.arange(u.shape[0])
+    w = getattr(plant, "w", None)
+    w = None if w is None else np.tile(np.asarray(w, dtype=float).ravel(), (u.shape[0], 1))
+    return Trajectory(t, y, u, w)
+
+
+def collect(plant, inputs: "InputSource | np.ndarray", *, n_trials: int = 1, duration: float | None = None,
+            seed: "int | np.random.Generator | None" = None, randomize_initial: bool = True,
+            progress: bool = True, w=None) -> list[Trajectory]:
+    """Run ``n_trials`` trials of ``plant`` and return their trajectories.
+
+    Parameters
+    ----------
+    plant : Plant
+        Any plant (``Ts``, ``n_inputs``, ``n_outputs``, ``reset``, ``step``).
+    inputs : callable or array_like
+        ``inputs(rng, T) -> u (T, m)`` (e.g. :class:`softkoop.inputs.RampAndHold`), called once per
+        trial with the collection's generator; or a fixed array ``u (T, m)`` used for every trial.
+    n_trials : int, default 1
+        Number of trials.
+    duration : float, optional
+        Trial length in s; each trial has ``T = round(duration / Ts)`` samples at ``t = k Ts``
+        (so ``n_trials * T`` snapshots in all and ``n_trials * (T - 1)`` snapshot pairs). Required
+        when ``inputs`` is callable; defaults to ``T Ts`` for a fixed array.
+    seed : int or numpy.random.Generator, optional
+        Source of every random draw (inputs and initial conditions), so a seed fixes the dataset.
+    randomize_initial : bool, default True
+        Start each trial from ``plant.sample_initial(rng)`` when the plant has that hook (otherwise
+        from ``plant.reset()``'s default, with a debug log message).
+    progress : bool, default True
+        Show a tqdm progress bar over trials.
+    w : array_like, shape (p,) or (n_trials, p), optional
+        Load per trial, passed to ``plant.reset(w=...)``; ``None`` keeps the plant's current load.
+
+    Returns
+    -------
+    list of Trajectory
+        One per trial, with ``meta['trial']`` the trial index and ``w`` recorded when known.
+    """
+    n_trials = check_int("n_trials", n_trials, 1)
+    rng = as_generator(seed)
+    Ts = check_positive("plant.Ts", plant.Ts)
+    if callable(inputs):
+        if duration is None:
+            raise ValueError("duration: required when inputs is a generator, received None")
+        fixed_u = None
+    else:
+        fixed_u = as_matrix("inputs", inputs, plant.n_inputs)
+        if duration is None:
+            duration = fixed_u.shape[0] * Ts
+    duration = check_positive("duration", duration)
+    n_samples = int(round(duration / Ts))
+    if n_samples < 2:
+        raise ValueError(f"duration: expected at least 2 samples (duration >= {2 * Ts:g} s), received {duration!r} s")
+    if fixed_u is not None and fixed_u.shape[0] != n_samples:
+        raise ValueError(f"inputs: expected {n_samples} rows for duration={duration} s at Ts={Ts} s, "
+                         f"received {fixed_u.shape[0]}")
+    loads = None
+    if w is not None:
+        loads = as_array("w", w)
+        if loads.ndim == 1:
+            loads = np.tile(loads, (n_trials, 1))
+        elif loads.ndim != 2 or loads.shape[0] != n_trials:
+            raise ValueError(f"w: expected shape (p,) or ({n_trials}, p), received {loads.shape}")
+        if not _reset_accepts_w(plant):
+            raise ValueError(f"w: {type(plant).__name__}.reset takes no load argument w")
+    sampler = getattr(plant, "sample_initial", None) if randomize_initial else None
+    if randomize_initial and sampler is None:
+        log.debug("%s has no sample_initial hook; trials start from reset() defaults", type(plant).__name__)
+
+    trajs = []
+    for trial in tqdm(range(n_trials), desc="collect", disable=not progress):
+        u = fixed_u if fixed_u is not None else np.asarray(inputs(rng, n_samples), dtype=float)
+        u = as_matrix("inputs(rng, T)", u, plant.n_inputs, n_samples)
+        kwargs = dict(sampler(rng)) if sampler is not None else {}
+        if loads is not None:
+            kwargs["w"] = loads[trial]
+        traj = run_trial(plant, u, kwargs)
+        if traj.w is None and loads is not None:
+            traj = Trajectory(traj.t, traj.y, traj.u, np.tile(loads[trial], (n_samples, 1)), traj.meta)
+        traj.meta["trial"] = trial
+        trajs.append(traj)
+    return trajs

@@ -1,0 +1,367 @@
+"""Planar 3-link arm: the simulated plant of thesis Sections 3.2, 4.2 and 5.2.
+
+Model
+-----
+The configuration is the vector of relative joint angles ``alpha (3,)`` (rad); the absolute link
+angles are ``theta_j = alpha_1 + ... + alpha_j`` (``theta = S alpha`` with ``S`` the lower-triangular
+matrix of ones), measured from the hanging direction. Link ``j`` of length ``l`` runs from
+``p_{j-1}`` to ``p_j = p_{j-1} + l e(theta_j)`` with ``e(theta) = (-sin theta, cos theta)`` in the
+output plane ``(a, b)``; the base ``p_0`` is the origin. The output is the link ends
+``y = [a1 b1 a2 b2 a3 b3]`` (m), so the rest pose is ``y = [0, l, 0, 2l, 0, 3l]`` (thesis Fig. 3.3,
+eq. 3.60).
+
+Each link carries a point mass ``m`` at its centre plus a rotational inertia ``i`` about it; the load
+``w = [w1, w2]`` (thesis Sec. 5.2, Fig. 5.1) adds a point mass ``w1`` (kg) at the tip and turns
+gravity to point along ``(-sin w2, cos w2)``. The Lagrangian gives
+
+* mass matrix ``M(alpha) = m Jcm^T Jcm + i Jth^T Jth + w1 Jtip^T Jtip``. In the absolute angles it
+  is ``M_theta = C * cos(theta_i - theta_j) + i I`` with the constant ``C = m R^T R + w1 l^2 1 1^T``,
+  ``R[k, j]`` being the lever arm of link ``j`` to the centre of link ``k`` (``l`` for ``j < k``,
+  ``l/2`` for ``j = k``); ``M = S^T M_theta S``;
+* Coriolis/centrifugal terms ``S^T h`` with ``h_i = sum_j C_ij sin(theta_i - theta_j) thetadot_j^2``;
+* potential ``V = -g sum_j q_j cos(theta_j - w2) + k/2 |alpha|^2`` with ``q_j = m sum_k R[k, j] + w1 l``
+  (this equals ``-m g sum(h_cm) - w1 g h_tip + k/2 |alpha|^2``, ``h = p . (-sin w2, cos w2)``);
+* generalized force ``ku (u - alpha) - d alphadot``: the input ``u`` is a vector of joint
+  reference angles pulled towards by a proportional joint servo of gain ``ku``.
+
+So ``M(alpha) alphaddot = ku (u - alpha) - d alphadot - k alpha - S^T (h + g q sin(theta - w2))``,
+written in closed form and vectorized over any leading batch dimensions.
+
+Parameters
+----------
+The defaults are those of the thesis's own simulation code (roahmlab/koopman-realizations, MIT):
+total length 1 m in three links of 1/3 m, link mass 0.1 kg, link inertia ``m l^2 / 3``, joint
+stiffness ``-1e-5`` N m/rad (that code's sign: a tiny destabilizing spring), joint damping
+10 N m s/rad, joint-reference input with servo gain ``ku = 10`` N m/rad, ``g = 9.81`` m/s^2,
+``Ts = 0.05`` s and inputs within ``+-pi/2`` rad (that code's ``umax = 4 pi / 8``). The thesis text
+(Sec. 3.2) states instead 0.33 m links, stiffness ``1e-5``, damping 1 and joint *torques* as the
+input; :meth:`ThreeLinkParams.thesis_text` builds that variant.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .._validation import as_array, as_matrix, as_vector, check_positive
+from ..trajectory import Trajectory
+
+__all__ = ["ThreeLinkParams", "ThreeLinkArm"]
+
+N_LINKS = 3
+_INPUT_MODES = ("reference", "torque")
+
+
+@dataclass(frozen=True)
+class ThreeLinkParams:
+    """Physical parameters of the planar 3-link arm (SI units).
+
+    Parameters
+    ----------
+    link_length : float, default 1/3
+        Length ``l`` of each link in m (total length ``3 l``).
+    link_mass : float, default 0.1
+        Mass ``m`` of each link in kg, concentrated at the link centre.
+    link_inertia : float or None, default None
+        Rotational inertia ``i`` of each link about its centre in kg m^2; ``None`` means
+        ``m l^2 / 3`` as in the thesis code.
+    stiffness : float, default -1e-5
+        Joint spring ``k`` in N m/rad (the thesis code's sign; the thesis text says ``+1e-5``).
+    damping : float, default 10.0
+        Viscous joint damping ``d`` in N m s/rad (the thesis text says 1).
+    input_gain : float, default 10.0
+        Servo gain ``ku`` in N m/rad of the joint-reference input (``input_mode='reference'``).
+    gravity : float, default 9.81
+        Gravitational acceleration ``g`` in m/s^2.
+    Ts : float, default 0.05
+        Sampling period in s.
+    u_max : float, default pi/2
+        Input bound: ``u`` in ``[-u_max, u_max]`` (rad for reference inputs, N m for torques).
+    input_mode : {'reference', 'torque'}, default 'reference'
+        ``'reference'``: generalized force ``ku (u - alpha)`` (the thesis code); ``'torque'``: the
+        input is the joint torque itself (the thesis text, eq. 3.59).
+    """
+
+    link_length: float = 1.0 / 3.0
+    link_mass: float = 0.1
+    link_inertia: float | None = None
+    stiffness: float = -1e-5
+    damping: float = 10.0
+    input_gain: float = 10.0
+    gravity: float = 9.81
+    Ts: float = 0.05
+    u_max: float = math.pi / 2
+    input_mode: str = "reference"
+
+    def __post_init__(self) -> None:
+        check_positive("link_length", self.link_length)
+        check_positive("link_mass", self.link_mass)
+        if self.link_inertia is not None:
+            check_positive("link_inertia", self.link_inertia, strict=False)
+        for name in ("stiffness",):
+            if not np.isfinite(float(getattr(self, name))):
+                raise ValueError(f"{name}: expected a finite number, received {getattr(self, name)!r}")
+        check_positive("damping", self.damping, strict=False)
+        check_positive("input_gain", self.input_gain, strict=False)
+        check_positive("gravity", self.gravity, strict=False)
+        check_positive("Ts", self.Ts)
+        check_positive("u_max", self.u_max)
+        if self.input_mode not in _INPUT_MODES:
+            raise ValueError(f"input_mode: expected one of {_INPUT_MODES}, received {self.input_mode!r}")
+
+    @property
+    def inertia(self) -> float:
+        """Link inertia ``i`` in kg m^2 (``m l^2 / 3`` unless given)."""
+        if self.link_inertia is None:
+            return self.link_mass * self.link_length ** 2 / 3.0
+        return float(self.link_inertia)
+
+    @classmethod
+    def thesis_text(cls, **overrides) -> "ThreeLinkParams":
+        """The parameters as the thesis text states them (Sec. 3.2): 0.33 m links, stiffness
+        ``1e-5`` N m/rad, damping 1 N m s/rad and joint torques as the input."""
+        base = dict(link_length=0.33, stiffness=1e-5, damping=1.0, input_mode="torque")
+        base.update(overrides)
+        return cls(**base)
+
+
+def _check_load(name: str, w) -> np.ndarray:
+    w = as_vector(name, w, 2)
+    if w[0] < 0:
+        raise ValueError(f"{name}: expected a tip mass w[0] >= 0 kg, received {w[0]!r}")
+    return w
+
+
+def _build_model(p: ThreeLinkParams) -> dict:
+    """CasADi functions of the closed-form model; the load ``w (2,)`` is an argument."""
+    alpha, alphadot = ca.SX.sym("alpha", N_LINKS), ca.SX.sym("alphadot", N_LINKS)
+    u, w = ca.SX.sym("u", N_LINKS), ca.SX.sym("w", 2)
+    l, m, g = p.link_length, p.link_mass, p.gravity
+    R = np.tril(np.full((N_LINKS, N_LINKS), l), -1) + np.eye(N_LINKS) * (l / 2)
+    S = np.tril(np.ones((N_LINKS, N_LINKS)))
+    C = ca.DM(m * R.T @ R) + w[0] * l * l                 # C = m R^T R + w1 l^2 1 1^T
+    q = ca.DM(m * R.sum(axis=0)) + w[0] * l               # q_j = m sum_k R[k, j] + w1 l
+    theta, thetadot = ca.cumsum(alpha), ca.cumsum(alphadot)
+    diff = ca.repmat(theta, 1, N_LINKS) - ca.repmat(theta.T, N_LINKS, 1)
+    mass = S.T @ (C * ca.cos(diff) + p.inertia * np.eye(N_LINKS)) @ S
+    h = ca.mtimes(C * ca.sin(diff), thetadot ** 2) + g * q * ca.sin(theta - w[1])
+    if p.input_mode == "reference":
+        force = p.input_gain * (u - alpha) - p.damping * alphadot
+    else:
+        force = u - p.damping * alphadot
+    accel = ca.solve(mass, force - p.stiffness * alpha - S.T @ h)
+    kinetic = 0.5 * ca.dot(alphadot, ca.mtimes(mass, alphadot))
+    potential = -g * ca.dot(q, ca.cos(theta - w[1])) + 0.5 * p.stiffness * ca.sumsqr(alpha)
+    x = ca.vertcat(alpha, alphadot)
+    return {
+        "x": x, "p": ca.vertcat(u, w), "ode": ca.vertcat(alphadot, accel),
+        "accel": ca.Function("accel", [alpha, alphadot, u, w], [accel]),
+        "mass": ca.Function("mass", [alpha, w], [mass]),
+        "energy": ca.Function("energy", [alpha, alphadot, w], [kinetic + potential]),
+        "rhs": ca.Function("rhs", [x, u, w], [ca.vertcat(alphadot, accel)]),
+    }
+
+
+class ThreeLinkArm:
+    """The planar 3-link arm as a :class:`softkoop.systems.Plant`.
+
+    Parameters
+    ----------
+    params : ThreeLinkParams, optional
+        Physical parameters; the thesis code's values by default.
+    w : array_like, shape (2,), default (0, 0)
+        Load ``[tip mass (kg), gravity angle (rad)]``; gravity points along ``(-sin w2, cos w2)``.
+    method : str, default 'cvodes'
+        ``'cvodes'``: SUNDIALS CVODES (variable-order BDF, exact Jacobian by automatic
+        differentiation) through CasADi, one call per sampling interval and a single C-level loop
+        for :meth:`simulate`. Any other value is passed as ``method`` to
+        ``scipy.integrate.solve_ivp`` (e.g. ``'Radau'``, ``'LSODA'``, ``'RK45'``); that path is
+        about 100x slower and serves as an independent reference. The default damping makes the
+        joints stiff (fast modes near -1500 1/s against a slow ``ku / d`` ~ 1 1/s), so explicit
+        methods such as ``RK45`` are slowest.
+    rtol, atol : float, default 1e-8, 1e-10
+        Relative and absolute integration tolerances per sampling interval (zero-order hold on u).
+
+    Attributes
+    ----------
+    Ts : float
+        Sampling period in s.
+    n_outputs, n_inputs : int
+        6 link-end coordinates (m), 3 joint inputs.
+    params : ThreeLinkParams
+        The physical parameters.
+    """
+
+    n_outputs: int = 2 * N_LINKS
+    n_inputs: int = N_LINKS
+
+    def __init__(self, params: ThreeLinkParams | None = None, *, w=(0.0, 0.0), method: str = "cvodes",
+                 rtol: float = 1e-8, atol: float = 1e-10) -> None:
+        if params is None:
+            params = ThreeLinkParams()
+        if not isinstance(params, ThreeLinkParams):
+            raise TypeError(f"params: expected a ThreeLinkParams, received {type(params).__name__}")
+        if not isinstance(method, str):
+            raise TypeError(f"method: expected a string, received {type(method).__name__}")
+        self.params = params
+        self.Ts = float(params.Ts)
+        self.method = method
+        self.rtol = check_positive("rtol", rtol)
+        self.atol = check_positive("atol", atol)
+        self._model = _build_model(params)
+        if method == "cvodes":
+            dae = {"x": self._model["x"], "p": self._model["p"], "ode": self._model["ode"]}
+            integ = ca.integrator("three_link_step", "cvodes", dae, 0.0, self.Ts,
+                                  {"abstol": self.atol, "reltol": self.rtol})
+            xs, ps = ca.MX.sym("x", 2 * N_LINKS), ca.MX.sym("p", N_LINKS + 2)
+            self._step_fn = ca.Function("step", [xs, ps], [integ(x0=xs, p=ps)["xf"]])
+        self._rolls: dict[int, ca.Function] = {}
+        self._w = np.zeros(2)
+        self.set_load(w)
+        self._x = np.zeros(2 * N_LINKS)
+
+    # ------------------------------------------------------------------ Plant interface
+    @property
+    def u_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lo (3,), hi (3,))`` = ``-+u_max`` for every joint (rad, or N m for torque input).
+
+        The bounds guide input generators and controllers; :meth:`step` does not clip.
+        """
+        hi = np.full(N_LINKS, self.params.u_max)
+        return -hi, hi
+
+    @property
+    def w(self) -> np.ndarray:
+        """Current load ``[tip mass (kg), gravity angle (rad)]`` (a copy)."""
+        return self._w.copy()
+
+    @property
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Current ``(alpha (3,), alphadot (3,))`` in rad and rad/s (copies)."""
+        return self._x[:N_LINKS].copy(), self._x[N_LINKS:].copy()
+
+    def set_load(self, w) -> None:
+        """Set the load ``w = [tip mass (kg) >= 0, gravity angle (rad)]`` for the next steps."""
+        self._w = _check_load("w", w)
+
+    def reset(self, alpha0=None, alphadot0=None, w=None) -> np.ndarray:
+        """Set the state (rest by default) and optionally the load; return the output ``y (6,)``.
+
+        Parameters
+        ----------
+        alpha0, alphadot0 : array_like, shape (3,), optional
+            Joint angles (rad) and velocities (rad/s); zero by default.
+        w : array_like, shape (2,), optional
+            New load; the current one is kept when omitted.
+        """
+        alpha0 = np.zeros(N_LINKS) if alpha0 is None else as_vector("alpha0", alpha0, N_LINKS)
+        alphadot0 = np.zeros(N_LINKS) if alphadot0 is None else as_vector("alphadot0", alphadot0, N_LINKS)
+        if w is not None:
+            self.set_load(w)
+        self._x = np.concatenate([alpha0, alphadot0])
+        return self.output(alpha0)
+
+    def sample_initial(self, rng: np.random.Generator) -> dict:
+        """A random initial condition, as keyword arguments of :meth:`reset`: joint angles uniform
+        in ``[-pi/4, pi/4]`` rad (half the default input range) and zero velocities.
+        :func:`softkoop.collect.collect` calls this when ``randomize_initial=True``."""
+        half = np.full(N_LINKS, math.pi / 4)
+        return {"alpha0": rng.uniform(-half, half), "alphadot0": np.zeros(N_LINKS)}
+
+    def step(self, u) -> np.ndarray:
+        """Hold ``u (3,)`` for ``Ts`` seconds from the current state; return the new ``y (6,)``."""
+        u = as_vector("u", u, N_LINKS)
+        if self.method == "cvodes":
+            x = np.asarray(self._step_fn(self._x, np.concatenate([u, self._w]))).ravel()
+        else:
+            x = self._solve_ivp(self._x, u)
+        if not np.all(np.isfinite(x)):
+            raise RuntimeError(f"ThreeLinkArm.step: integration diverged from state {self._x} with u={u}")
+        self._x = x
+        return self.output(x[:N_LINKS])
+
+    def simulate(self, u, alpha0=None, alphadot0=None, w=None) -> Trajectory:
+        """Reset, then apply the input sequence ``u (T, 3)`` with a zero-order hold.
+
+        Returns
+        -------
+        Trajectory
+            ``t = k Ts`` (s), ``y (T, 6)`` with ``y[0]`` the initial output and ``y[k+1]`` the
+            response to ``u[k]`` (``u[T-1]`` is recorded but not applied), and the load ``w (T, 2)``.
+            The plant is left in the final state.
+        """
+        u = as_matrix("u", u, N_LINKS)
+        n = u.shape[0]
+        if n < 1:
+            raise ValueError("u: expected at least one row, received shape (0, 3)")
+        y0 = self.reset(alpha0, alphadot0, w)
+        if self.method == "cvodes" and n > 1:
+            roll = self._rolls.get(n - 1)
+            if roll is None:
+                roll = self._rolls[n - 1] = self._step_fn.mapaccum("roll", n - 1)
+            p = np.vstack([u[:-1].T, np.tile(self._w[:, None], (1, n - 1))])
+            xs = np.asarray(roll(self._x, p))
+            if not np.all(np.isfinite(xs)):
+                raise RuntimeError("ThreeLinkArm.simulate: integration diverged")
+            self._x = xs[:, -1].copy()
+            y = np.vstack([y0, self.output(xs[:N_LINKS].T)])
+        else:
+            y = np.empty((n, self.n_outputs))
+            y[0] = y0
+            for k in range(n - 1):
+                y[k + 1] = self.step(u[k])
+        t = self.Ts * np.arange(n)
+        return Trajectory(t, y, u, np.tile(self._w, (n, 1)))
+
+    # ------------------------------------------------------------------ model
+    def output(self, alpha) -> np.ndarray:
+        """Forward kinematics: link ends ``y (..., 6) = [a1 b1 a2 b2 a3 b3]`` (m) of ``alpha (..., 3)``."""
+        alpha = as_array("alpha", alpha)
+        if alpha.shape[-1:] != (N_LINKS,):
+            raise ValueError(f"alpha: expected shape (..., {N_LINKS}), received {alpha.shape}")
+        theta = np.cumsum(alpha, axis=-1)
+        l = self.params.link_length
+        a = np.cumsum(-l * np.sin(theta), axis=-1)
+        b = np.cumsum(l * np.cos(theta), axis=-1)
+        return np.stack([a, b], axis=-1).reshape(alpha.shape[:-1] + (2 * N_LINKS,))
+
+    def mass_matrix(self, alpha) -> np.ndarray:
+        """Mass matrix ``M(alpha) (3, 3)`` in kg m^2 (or kg m^2/rad^2) for the current load."""
+        alpha = as_vector("alpha", alpha, N_LINKS)
+        return np.asarray(self._model["mass"](alpha, self._w))
+
+    def acceleration(self, alpha, alphadot, u) -> np.ndarray:
+        """Joint accelerations ``alphaddot (3,)`` in rad/s^2 for the current load."""
+        args = [as_vector(n, v, N_LINKS) for n, v in (("alpha", alpha), ("alphadot", alphadot), ("u", u))]
+        return np.asarray(self._model["accel"](*args, self._w)).ravel()
+
+    def energy(self, alpha, alphadot, u=None) -> np.ndarray:
+        """Mechanical energy in J of ``alpha, alphadot (..., 3)``: kinetic + gravity + joint springs.
+
+        With ``u`` (a constant reference, ``input_mode='reference'`` only) the servo spring
+        ``ku/2 |u - alpha|^2`` is added; that force is then conservative, so with zero damping the
+        total is conserved.
+        """
+        alpha = as_array("alpha", alpha)
+        alphadot = as_array("alphadot", alphadot, alpha.shape)
+        flat_a = alpha.reshape(-1, N_LINKS).T
+        flat_d = alphadot.reshape(-1, N_LINKS).T
+        e = np.asarray(self._model["energy"](flat_a, flat_d, self._w)).ravel().reshape(alpha.shape[:-1])
+        if u is not None:
+            if self.params.input_mode != "reference":
+                raise ValueError("u: a servo potential exists only for input_mode='reference'")
+            u = as_vector("u", u, N_LINKS)
+            e = e + 0.5 * self.params.input_gain * np.sum((u - alpha) ** 2, axis=-1)
+        return e
+
+    def _solve_ivp(self, x0: np.ndarray, u: np.ndarray) -> np.ndarray:
+        rhs = self._model["rhs"]
+        w = self._w
+        sol = solve_ivp(lambda t, x: np.asarray(rhs(x, u, w)).ravel(), (0.0, self.Ts), x0,
+                        method=self.method, rtol=self.rtol, atol=self.atol)
+        if not sol.success:
+            raise RuntimeError(f"ThreeLinkArm.step: solve_ivp failed ({sol.message}) from {x0} with u={u}")
+        return sol.y[:, -1]
