@@ -1,0 +1,77 @@
+"""Argument checks shared by every module.
+
+Each helper raises ``ValueError`` (or ``TypeError``) whose message names the argument, the expected
+shape or value and the received one, so that bad input never becomes a NaN model or a traceback
+from deep inside numpy.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+__all__ = ["as_array", "as_matrix", "as_vector", "check_positive", "check_int"]
+
+
+def _shape_text(shape: tuple) -> str:
+    return "(" + ", ".join("?" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+
+
+def as_array(name: str, value: Any, shape: tuple | None = None, *, finite: bool = True,
+             dtype: type = float) -> np.ndarray:
+    """Convert ``value`` to an array and check its shape and finiteness.
+
+    Parameters
+    ----------
+    name : str
+        Argument name used in error messages.
+    value : array_like
+        The value to check.
+    shape : tuple of int or None, optional
+        Expected shape; ``None`` entries match any length.
+    finite : bool, default True
+        Reject NaN and infinite entries.
+    """
+    try:
+        arr = np.asarray(value, dtype=dtype)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name}: expected a numeric array, received {type(value).__name__}") from exc
+    if shape is not None:
+        ok = arr.ndim == len(shape) and all(s is None or s == a for s, a in zip(shape, arr.shape))
+        if not ok:
+            raise ValueError(f"{name}: expected shape {_shape_text(shape)}, received {arr.shape}")
+    if finite and arr.size and not np.all(np.isfinite(arr)):
+        bad = int(np.size(arr) - np.count_nonzero(np.isfinite(arr)))
+        raise ValueError(f"{name}: expected finite values, received {bad} NaN or infinite entries")
+    return arr
+
+
+def as_matrix(name: str, value: Any, cols: int | None = None, rows: int | None = None, *,
+              finite: bool = True) -> np.ndarray:
+    """A 2-D float array ``(rows, cols)``; a 1-D input is *not* promoted silently."""
+    return as_array(name, value, (rows, cols), finite=finite)
+
+
+def as_vector(name: str, value: Any, length: int | None = None, *, finite: bool = True) -> np.ndarray:
+    """A 1-D float array of the given length."""
+    return as_array(name, value, (length,), finite=finite)
+
+
+def check_positive(name: str, value: Any, *, strict: bool = True) -> float:
+    """A finite real number > 0 (or >= 0 when ``strict`` is False)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name}: expected a real number, received {value!r}") from exc
+    if not np.isfinite(v) or (v <= 0 if strict else v < 0):
+        raise ValueError(f"{name}: expected a finite number {'>' if strict else '>='} 0, received {value!r}")
+    return v
+
+
+def check_int(name: str, value: Any, minimum: int = 0) -> int:
+    """An integer >= ``minimum`` (bools are rejected)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name}: expected an integer >= {minimum}, received {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name}: expected an integer >= {minimum}, received {value}")
+    return int(value)

@@ -1,0 +1,196 @@
+"""Lifted-state realizations: linear (Algorithm 1, 3.19-3.27) and bilinear (Algorithm 2, 3.28-3.35).
+
+Both lift the snapshot state ``x`` (the output, plus delays) to ``z = g(x)`` with the identity
+coordinates first, so ``y = C z`` with ``C = [I 0]`` (3.27). Both offer the projection operator
+of (3.49-3.55) (``projection=True``) and two ways to predict several steps:
+
+* ``relift=False`` — propagate the lifted state, ``z+ = A z + B u`` (the thesis's model);
+* ``relift=True`` — re-lift every step, ``z+ = g(C_x (A z + B u))``, the exact projection onto the
+  image of the lift that the projection operator approximates.
+"""
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import numpy as np
+
+from .._validation import as_vector
+from ..regression import GramAccumulator, solve_normal
+from ..snapshots import SnapshotPairs
+from .base import KoopmanModel
+
+__all__ = ["LinearKoopman", "BilinearKoopman"]
+
+log = logging.getLogger(__name__)
+
+
+class _Lifted(KoopmanModel):
+    def __init__(self, lift: Any = None, n_delays: int = 0, lam: float = 0.0, projection: bool = False,
+                 normalize: bool = True, chunk_size: int = 50_000, rcond: float = 1e-13) -> None:
+        super().__init__(lift, n_delays, lam, normalize, chunk_size, rcond)
+        self.projection = projection
+
+    def _config(self) -> dict:
+        return {**super()._config(), "projection": self.projection}
+
+    def _lift_vars(self) -> int:
+        return self.n_state_vars_
+
+    def _lift_data(self, pairs: SnapshotPairs) -> np.ndarray:
+        return pairs.x
+
+    def _after_load(self) -> None:
+        self._finish()
+
+    def _finish(self) -> None:
+        N, n = self.A_.shape[0], self.n_outputs_
+        self.state_dim_ = N
+        self.C_ = np.hstack([np.eye(n), np.zeros((n, N - n))])
+
+    def lift_state(self, x: Any) -> np.ndarray:
+        """Lifted state ``z = g(x)``: ``(n_x,) -> (N,)`` or ``(k, n_x) -> (k, N)``."""
+        self._check_fitted()
+        return self.lift_(x)
+
+    def _project(self, coef: np.ndarray, acc: GramAccumulator) -> np.ndarray:
+        """Projection operator P (3.51) from the Gram matrix: Omega = Phi coef, P^T = Omega^+ g(b)."""
+        proj = GramAccumulator(coef.shape[1], coef.shape[1])
+        proj.G = coef.T @ acc.G @ coef
+        proj.R = coef.T @ acc.R
+        proj.count = acc.count
+        Pt, _ = solve_normal(proj, rcond=self.rcond, drop_duplicates=False)
+        return Pt.T
+
+    def simulate(self, y0: Any, u: Any, history: tuple[Any, Any] | None = None,
+                 relift: bool = False) -> np.ndarray:
+        """Simulate from ``y0`` under inputs ``u (T, m)``; returns ``y (T + 1, n)`` (row 0 is y0).
+
+        With delays, ``history=(y_past (d, n), u_past (d, m))`` is required. A diverging model
+        yields ``inf`` from the step where its state stops being finite (a warning is logged).
+        """
+        x0 = self.initial_state(y0, history)
+        u = self._check_inputs(u)
+        n, nx = self.n_outputs_, self.n_state_vars_
+        z = self.lift_(x0)
+        Y = np.full((u.shape[0] + 1, n), np.inf)
+        Y[0] = x0[:n]
+        with np.errstate(over="ignore", invalid="ignore"):
+            for k in range(u.shape[0]):
+                z = self.step(z, u[k])
+                if relift:
+                    z = self.lift_(z[:nx])
+                if not np.all(np.isfinite(z)):
+                    log.warning("%s diverged at step %d of %d", type(self).__name__, k + 1, u.shape[0])
+                    break
+                Y[k + 1] = z[:n]
+        return Y
+
+
+class LinearKoopman(_Lifted):
+    """Linear Koopman realization ``z+ = A z + B u, y = C z`` (Algorithm 1).
+
+    Parameters
+    ----------
+    lift : lift, optional
+        Basis g of the snapshot state (default ``Monomials(2)``); bound to ``n_x`` variables in fit.
+        The lifted regressor is ``[g(x); u]`` (3.20-3.21), so ``dim psi = N + m`` (Table 3.1).
+    n_delays : int, default 0
+        Delays d of (3.18).
+    lam : float, default 0
+        LASSO weight lambda of (3.48); 0 is least squares (3.17).
+    projection : bool, default False
+        Compose A, B with the projection operator P of (3.51): ``A_ = P A``, ``B_ = P B``.
+    normalize : bool, default True
+        Form a :class:`~softkoop.lifting.Monomials` lift's higher-degree terms from variables scaled
+        to [-1, 1] over the training data (conditioning; the span is unchanged).
+    chunk_size : int
+        Snapshot pairs lifted at a time; memory is independent of the number of pairs.
+    rcond : float
+        Relative eigenvalue cut-off for a rank-deficient Gram matrix.
+
+    Attributes
+    ----------
+    A_ : ndarray (N, N);  B_ : ndarray (N, m);  C_ : ndarray (n, N)
+    P_ : ndarray (N, N) or None
+    lift_ : the bound lift;  Ts : float (s);  state_dim_ : N;  n_outputs_, n_inputs_
+    """
+
+    _array_attrs = ("A_", "B_", "P_")
+
+    @property
+    def n_basis_(self) -> int:
+        """``dim psi`` as counted in Table 3.1: N + m."""
+        return self.state_dim_ + self.n_inputs_
+
+    def _fit_pairs(self, pairs: SnapshotPairs) -> None:
+        g = self.lift_
+        N, m = g.n_features, self.n_inputs_
+        coef, acc, _ = self._regress(pairs, lambda x, u, w: np.hstack([g(x), u]),
+                                     lambda xn, u, w: g(xn), N + m, N)
+        A, B = coef[:N].T, coef[N:].T
+        self.P_ = None
+        if self.projection:
+            self.P_ = self._project(coef, acc)
+            A, B = self.P_ @ A, self.P_ @ B
+        self.A_, self.B_ = A, B
+        self._finish()
+
+    def step(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """One step of the lifted model: ``A z + B u``."""
+        return self.A_ @ z + self.B_ @ u
+
+    def to_statespace(self):
+        """The model as a discrete ``control.StateSpace`` with ``dt = Ts``."""
+        import control
+
+        self._check_fitted()
+        return control.ss(self.A_, self.B_, self.C_, np.zeros((self.n_outputs_, self.n_inputs_)), dt=self.Ts)
+
+
+class BilinearKoopman(_Lifted):
+    """Bilinear Koopman realization ``z+ = A z + B u + sum_j H_j z u_j, y = C z`` (Algorithm 2).
+
+    The regressor is ``[g(x); u; g(x) u_1; ...; g(x) u_m]`` (3.29). With a constant in g, the
+    products ``1 * u_j`` repeat ``u_j``; these duplicate columns are removed before the solve, so
+    ``dim psi = N (m + 1)`` as counted in Table 3.1, and ``u_j``'s coefficient lives in ``B``.
+    Parameters as :class:`LinearKoopman`.
+
+    Attributes
+    ----------
+    A_ : (N, N);  B_ : (N, m);  H_ : (m, N, N);  C_ : (n, N);  P_ : (N, N) or None
+    """
+
+    _array_attrs = ("A_", "B_", "H_", "P_")
+
+    @property
+    def n_basis_(self) -> int:
+        """``dim psi`` after removing duplicate columns (Table 3.1): N (m + 1) with a constant."""
+        return self.state_dim_ * (self.n_inputs_ + 1) + self.n_inputs_ - self.n_dropped_
+
+    def _fit_pairs(self, pairs: SnapshotPairs) -> None:
+        g = self.lift_
+        N, m = g.n_features, self.n_inputs_
+
+        def regressor(x, u, w):
+            G = g(x)
+            return np.hstack([G, u] + [G * u[:, [j]] for j in range(m)])
+
+        coef, acc, _ = self._regress(pairs, regressor, lambda xn, u, w: g(xn), N + m + N * m, N)
+        A, B = coef[:N].T, coef[N:N + m].T
+        H = np.stack([coef[N + m + j * N: N + m + (j + 1) * N].T for j in range(m)])
+        self.P_ = None
+        if self.projection:
+            self.P_ = self._project(coef, acc)
+            A, B, H = self.P_ @ A, self.P_ @ B, np.einsum("ik,jkl->jil", self.P_, H)
+        self.A_, self.B_, self.H_ = A, B, H
+        self._finish()
+
+    def step(self, z: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """One step: ``A z + B u + sum_j H_j z u_j``."""
+        return self.A_ @ z + self.B_ @ u + np.einsum("j,jik,k->i", u, self.H_, z)
+
+    def input_matrix(self, z: Any) -> np.ndarray:
+        """The state-dependent input matrix ``B + [H_1 z ... H_m z]`` at ``z`` (4.8), shape (N, m)."""
+        z = as_vector("z", z, self.state_dim_)
+        return self.B_ + np.einsum("jik,k->ij", self.H_, z)

@@ -1,0 +1,230 @@
+"""Nonlinear realizations: discrete (Algorithm 3, 3.36-3.40) and continuous (Algorithm 4, 3.41-3.47).
+
+Both lift the output *and* the input, ``psi(x, u)``, with the identity coordinates of ``x`` first
+(3.37-3.38); e.g. ``Monomials(rho)`` over ``n_x + m`` variables gives (n + m + rho)!/((n + m)! rho!)
+basis functions (Table 3.1). They advance the output itself, so no projection is needed.
+"""
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+from scipy.integrate import solve_ivp
+
+from .._validation import as_vector
+from ..snapshots import SnapshotPairs, shift_state, state_names
+from .base import KoopmanModel
+
+__all__ = ["NonlinearKoopman", "ContinuousKoopman", "LogarithmError", "generator"]
+
+log = logging.getLogger(__name__)
+
+
+class LogarithmError(ValueError):
+    """The Koopman matrix has no real principal logarithm (eigenvalues on the closed negative real axis)."""
+
+
+class _OutputInputLift(KoopmanModel):
+    def _lift_vars(self) -> int:
+        return self.n_state_vars_ + self.n_inputs_
+
+    def _var_names(self) -> list[str]:
+        return state_names(self.n_outputs_, self.n_inputs_, self.n_delays) + \
+            [f"u{j + 1}" for j in range(self.n_inputs_)]
+
+    def _after_load(self) -> None:
+        self.state_dim_ = self.n_state_vars_
+
+    def _lift_data(self, pairs: SnapshotPairs) -> np.ndarray:
+        return np.hstack([pairs.x, pairs.u])
+
+    @property
+    def n_basis_(self) -> int:
+        """``dim psi`` (Table 3.1)."""
+        return self.lift_.n_features
+
+    def _psi(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return self.lift_(np.concatenate([x, u], axis=-1))
+
+
+class NonlinearKoopman(_OutputInputLift):
+    """Discrete nonlinear realization ``y+ = T(x, u) = W^T psi(x, u)`` (3.40).
+
+    Parameters
+    ----------
+    lift : lift, optional
+        Basis psi over ``[x; u]`` (default ``Monomials(2)``).
+    n_delays, lam, normalize, chunk_size, rcond
+        As :class:`LinearKoopman`.
+
+    Attributes
+    ----------
+    W_ : ndarray, shape (dim psi, n)
+        The first n columns of the Koopman matrix: ``y+ = psi(x, u) @ W_``.
+    """
+
+    _array_attrs = ("W_",)
+
+    def _fit_pairs(self, pairs: SnapshotPairs) -> None:
+        n = self.n_outputs_
+        self.W_, _, _ = self._regress(pairs, lambda x, u, w: self._psi(x, u),
+                                      lambda xn, u, w: xn[:, :n], self.lift_.n_features, n)
+        self.state_dim_ = self.n_state_vars_
+
+    def step_state(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """Advance the snapshot state one step (the delay shift included)."""
+        y_next = self._psi(x, u) @ self.W_
+        return shift_state(x, y_next, u, self.n_outputs_, self.n_inputs_, self.n_delays)
+
+    def casadi_step(self):
+        """A ``casadi.Function`` ``(x (n_x,), u (m,)) -> x+ (n_x,)``."""
+        import casadi as ca
+
+        self._check_fitted()
+        nx, m, n, d = self.n_state_vars_, self.n_inputs_, self.n_outputs_, self.n_delays
+        x, u = ca.SX.sym("x", nx), ca.SX.sym("u", m)
+        y_next = ca.mtimes(ca.DM(self.W_.T), self.lift_.symbolic(ca.vertcat(x, u)))
+        if d == 0:
+            xn = y_next
+        else:
+            xn = ca.vertcat(y_next, x[: n * d], u, x[n * (d + 1): n * (d + 1) + m * (d - 1)])
+        return ca.Function("koopman_step", [x, u], [xn], ["x", "u"], ["x_next"])
+
+    def simulate(self, y0: Any, u: Any, history: tuple[Any, Any] | None = None) -> np.ndarray:
+        """Simulate from ``y0`` under ``u (T, m)``; returns ``y (T + 1, n)`` (row 0 is y0)."""
+        x = self.initial_state(y0, history)
+        u = self._check_inputs(u)
+        n = self.n_outputs_
+        Y = np.full((u.shape[0] + 1, n), np.inf)
+        Y[0] = x[:n]
+        with np.errstate(over="ignore", invalid="ignore"):
+            for k in range(u.shape[0]):
+                x = self.step_state(x, u[k])
+                if not np.all(np.isfinite(x)):
+                    log.warning("NonlinearKoopman diverged at step %d of %d", k + 1, u.shape[0])
+                    break
+                Y[k + 1] = x[:n]
+        return Y
+
+
+class ContinuousKoopman(_OutputInputLift):
+    """Continuous nonlinear realization ``ydot = F(y, u)`` from the Koopman generator (Algorithm 4).
+
+    The Koopman matrix K over ``psi(y, u)`` (inputs held constant across a step) gives the
+    generator ``G = log(K) / Ts`` (3.44) with the principal matrix logarithm, and the vector field
+    is the pointwise least-squares solution of ``dpsi/dy F = G^T psi`` (3.45-3.47).
+
+    Parameters
+    ----------
+    lift : lift, optional
+        Basis psi over ``[y; u]`` (default ``Monomials(2)``).
+    vector_field : {"lstsq", "output"}, default "lstsq"
+        ``"lstsq"`` solves (3.47) with the Jacobian of every basis function; ``"output"`` reads F off
+        the identity rows, ``F = (G^T psi)[:n]``.
+    lam, normalize, chunk_size, rcond
+        As :class:`LinearKoopman`. Delays are not defined for a continuous model.
+
+    Attributes
+    ----------
+    K_ : ndarray (N, N)   Koopman matrix, ``psi(b, u) ~ K_^T psi(a, u)``.
+    G_ : ndarray (N, N)   Generator of (3.44).
+
+    Raises
+    ------
+    LogarithmError
+        When K has an eigenvalue on the closed negative real axis, so no real principal logarithm
+        exists (the thesis's caveat after 3.44): collect more data or change the basis.
+    """
+
+    _array_attrs = ("K_", "G_")
+
+    def __init__(self, lift: Any = None, vector_field: str = "lstsq", lam: float = 0.0,
+                 normalize: bool = True, chunk_size: int = 50_000, rcond: float = 1e-13) -> None:
+        super().__init__(lift, 0, lam, normalize, chunk_size, rcond)
+        self.vector_field = vector_field
+
+    def _config(self) -> dict:
+        cfg = super()._config()
+        cfg.pop("n_delays")
+        return {**cfg, "vector_field": self.vector_field}
+
+    def _fit_pairs(self, pairs: SnapshotPairs) -> None:
+        if self.vector_field not in ("lstsq", "output"):
+            raise ValueError(f"vector_field: expected 'lstsq' or 'output', received {self.vector_field!r}")
+        N = self.lift_.n_features
+        K, _, _ = self._regress(pairs, lambda x, u, w: self._psi(x, u), lambda xn, u, w: self._psi(xn, u), N, N)
+        self.K_ = K
+        self.G_ = generator(K, self.Ts)
+        self.state_dim_ = self.n_state_vars_
+
+    def vector_field_at(self, y: Any, u: Any) -> np.ndarray:
+        """``F(y, u)``, shape (n,)."""
+        self._check_fitted()
+        y, u = as_vector("y", y, self.n_outputs_), as_vector("u", u, self.n_inputs_)
+        v = np.concatenate([y, u])
+        rhs = self.G_.T @ self.lift_(v)
+        n = self.n_outputs_
+        if self.vector_field == "output":
+            return rhs[:n]
+        J = self.lift_.jacobian(v)[:, :n]
+        return np.linalg.lstsq(J, rhs, rcond=None)[0]
+
+    def casadi_vector_field(self):
+        """A ``casadi.Function`` ``(y (n,), u (m,)) -> ydot (n,)``."""
+        import casadi as ca
+
+        self._check_fitted()
+        n, m = self.n_outputs_, self.n_inputs_
+        y, u = ca.SX.sym("y", n), ca.SX.sym("u", m)
+        v = ca.vertcat(y, u)
+        psi = self.lift_.symbolic(v)
+        rhs = ca.mtimes(ca.DM(self.G_.T), psi)
+        if self.vector_field == "output":
+            f = rhs[:n]
+        else:
+            J = ca.jacobian(psi, y)
+            f = ca.solve(ca.mtimes(J.T, J), ca.mtimes(J.T, rhs))
+        return ca.Function("koopman_vector_field", [y, u], [f], ["y", "u"], ["ydot"])
+
+    def step_state(self, y: np.ndarray, u: np.ndarray, rtol: float = 1e-6, atol: float = 1e-9) -> np.ndarray:
+        """Integrate ``F`` over one period Ts with u held (RK45, the given tolerances)."""
+        sol = solve_ivp(lambda t, yy: self.vector_field_at(yy, u), (0.0, self.Ts), y, rtol=rtol, atol=atol)
+        if not sol.success:
+            raise FloatingPointError(f"step_state: integration failed: {sol.message}")
+        return sol.y[:, -1]
+
+    def simulate(self, y0: Any, u: Any, history: None = None) -> np.ndarray:
+        """Simulate from ``y0`` under ``u (T, m)`` held for Ts each; returns ``y (T + 1, n)``."""
+        y = self.initial_state(y0, history)
+        u = self._check_inputs(u)
+        Y = np.full((u.shape[0] + 1, self.n_outputs_), np.inf)
+        Y[0] = y
+        for k in range(u.shape[0]):
+            try:
+                y = self.step_state(y, u[k])
+            except FloatingPointError as exc:
+                log.warning("ContinuousKoopman diverged at step %d: %s", k + 1, exc)
+                break
+            Y[k + 1] = y
+        return Y
+
+
+def generator(K: np.ndarray, Ts: float) -> np.ndarray:
+    """Principal logarithm ``log(K) / Ts`` (3.44), or :class:`LogarithmError` where none is real."""
+    ev = np.linalg.eigvals(K)
+    tol = 1e-9 * max(1.0, np.abs(ev).max())
+    bad = ev[(np.abs(ev.imag) <= tol) & (ev.real <= tol)]
+    if bad.size:
+        raise LogarithmError(
+            f"K: expected no eigenvalue on the closed negative real axis for a real principal logarithm "
+            f"(3.44), received {bad.size} such eigenvalue(s), e.g. {bad.real.min():.3g}; "
+            "collect more data or use a smaller basis")
+    L = sla.logm(K)
+    if np.iscomplexobj(L):
+        if np.abs(L.imag).max() > 1e-8 * max(1.0, np.abs(L.real).max()):
+            raise LogarithmError("K: the principal logarithm came out complex; the Koopman matrix is "
+                                 "too ill-conditioned for a continuous realization")
+        L = L.real
+    return L / Ts

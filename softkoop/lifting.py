@@ -1,0 +1,336 @@
+"""Lifting functions: monomial bases from an exponent table, and SVD-reduced bases (3.56-3.58).
+
+A *lift* maps samples ``X (k, n_vars)`` to features ``(k, n_features)``. Every lift here puts the
+identity coordinates first, so the first ``n_vars`` features of a monomial basis are the variables
+themselves (3.26) and ``C = [I 0]`` reads the output back (3.27). All lifts share one small API:
+
+``lift(X)``
+    vectorized evaluation, ``(k, n_vars) -> (k, n_features)``;
+``lift.jacobian(X)``
+    analytic Jacobian, ``(n_vars,) -> (n_features, n_vars)`` or ``(k, n_vars) -> (k, n_features, n_vars)``;
+``lift.symbolic(x)``
+    the same features as a CasADi column, for optimal control;
+``lift.to_dict()`` / :func:`lift_from_dict`
+    a JSON-able definition for saving models without pickle.
+"""
+from __future__ import annotations
+
+from itertools import combinations_with_replacement
+from math import comb
+from typing import Any, Sequence
+
+import numpy as np
+
+from ._validation import as_array, as_matrix, check_int
+
+__all__ = ["Monomials", "ReducedLift", "svd_reduce", "n_monomials", "lift_from_dict"]
+
+
+def n_monomials(n_vars: int, degree: int) -> int:
+    """Number of monomials in ``n_vars`` variables of total degree <= ``degree``: (n+rho)!/(n! rho!)."""
+    return comb(n_vars + degree, degree)
+
+
+def _as_samples(name: str, X: Any, n_vars: int) -> tuple[np.ndarray, bool]:
+    arr = np.asarray(X, dtype=float)
+    single = arr.ndim == 1
+    arr = as_matrix(name, arr[None, :] if single else arr, cols=n_vars, finite=False)
+    return arr, single
+
+
+class Monomials:
+    """All monomials of ``n_vars`` variables up to total degree ``degree``, constant included.
+
+    Features are ordered: the ``n_vars`` degree-1 monomials (identity), the constant, then
+    degrees 2..``degree`` in graded lexicographic order. The exponent table is ``exponents``.
+
+    Parameters
+    ----------
+    degree : int
+        Maximum total degree rho >= 1.
+    n_vars : int, optional
+        Number of variables. May be left ``None`` and bound later with :meth:`bind` (models do this
+        in ``fit``).
+    names : sequence of str, optional
+        Variable names used by :attr:`feature_names`.
+    constant : bool, default True
+        Include the constant monomial.
+    center, scale : array_like, shape (n_vars,), optional
+        Monomials of degree >= 2 are formed from the normalized variables ``(x - center) / scale``
+        (the thesis's code scales data to [-1, 1] for the same reason: conditioning). The identity
+        features stay raw, so ``C = [I 0]`` still reads the output; the span equals that of the raw
+        monomials.
+
+    Examples
+    --------
+    >>> Monomials(3, n_vars=6).n_features      # Table 3.1, linear rho = 3, without the m inputs
+    84
+    """
+
+    def __init__(self, degree: int, n_vars: int | None = None, names: Sequence[str] | None = None,
+                 constant: bool = True, center: Any = None, scale: Any = None) -> None:
+        self.degree = check_int("degree", degree, 1)
+        self.n_vars = None if n_vars is None else check_int("n_vars", n_vars, 1)
+        self.constant = bool(constant)
+        if names is not None and self.n_vars is not None and len(names) != self.n_vars:
+            raise ValueError(f"names: expected {self.n_vars} names, received {len(names)}")
+        self.names = None if names is None else list(names)
+        self.center = self.scale = None
+        if center is not None or scale is not None:
+            if self.n_vars is None:
+                raise ValueError("center/scale: expected n_vars to be set with them, received n_vars=None")
+            self.center = as_array("center", np.zeros(self.n_vars) if center is None else center, (self.n_vars,))
+            self.scale = as_array("scale", np.ones(self.n_vars) if scale is None else scale, (self.n_vars,))
+            if np.any(self.scale <= 0):
+                raise ValueError(f"scale: expected positive entries, received {self.scale.tolist()}")
+        if self.n_vars is not None:
+            self._build()
+
+    # -- construction -----------------------------------------------------------------------
+    def bind(self, n_vars: int, names: Sequence[str] | None = None, center: Any = None,
+             scale: Any = None) -> "Monomials":
+        """A copy with ``n_vars`` (and the normalization, unless already set) filled in."""
+        if self.n_vars is not None and self.n_vars != n_vars:
+            raise ValueError(f"n_vars: this lift was built for {self.n_vars} variables, received {n_vars}")
+        if self.center is not None:
+            center, scale = self.center, self.scale
+        return Monomials(self.degree, n_vars, names if names is not None else self.names, self.constant,
+                         center, scale)
+
+    def _build(self) -> None:
+        n = self.n_vars
+        exps: list[tuple[int, ...]] = [tuple(int(i == j) for j in range(n)) for i in range(n)]
+        if self.constant:
+            exps.append((0,) * n)
+        for d in range(2, self.degree + 1):
+            for combo in combinations_with_replacement(range(n), d):
+                e = [0] * n
+                for i in combo:
+                    e[i] += 1
+                exps.append(tuple(e))
+        self.exponents = np.array(exps, dtype=np.int64)
+        index = {e: k for k, e in enumerate(exps)}
+        # Each monomial of degree >= 2 is (parent monomial) * x[var]: one multiply per feature.
+        self._steps = []  # per degree: (target idx, parent idx, var idx)
+        for d in range(2, self.degree + 1):
+            tgt, par, var = [], [], []
+            for k, e in enumerate(exps):
+                if sum(e) != d:
+                    continue
+                v = max(i for i in range(n) if e[i] > 0)
+                p = list(e)
+                p[v] -= 1
+                tgt.append(k), par.append(index[tuple(p)]), var.append(v)
+            self._steps.append((np.array(tgt), np.array(par), np.array(var)))
+        # Jacobian table: d/dx_v x^e = e_v x^(e - 1_v); lowered monomials are in the table.
+        rows, cols, low, coef = [], [], [], []
+        for k, e in enumerate(exps):
+            for v in range(n):
+                if e[v] > 0:
+                    p = list(e)
+                    p[v] -= 1
+                    p = tuple(p)
+                    if sum(p) == 0 and not self.constant:
+                        low.append(-1)
+                    else:
+                        low.append(index[p])
+                    rows.append(k), cols.append(v), coef.append(e[v])
+        self._jac = (np.array(rows), np.array(cols), np.array(low), np.array(coef, dtype=float))
+
+    def _require_bound(self) -> None:
+        if self.n_vars is None:
+            raise RuntimeError("Monomials: n_vars is not set; call bind(n_vars) or pass n_vars=")
+
+    # -- API ----------------------------------------------------------------------------------
+    @property
+    def n_features(self) -> int:
+        """Number of features; equals :func:`n_monomials` (minus 1 without the constant)."""
+        self._require_bound()
+        return self.exponents.shape[0]
+
+    @property
+    def feature_names(self) -> list[str]:
+        """Human-readable monomials, e.g. ``'y1^2*u3'``."""
+        self._require_bound()
+        names = self.names or [f"x{i + 1}" for i in range(self.n_vars)]
+        out = []
+        for e in self.exponents:
+            terms = [names[i] + (f"^{p}" if p > 1 else "") for i, p in enumerate(e) if p > 0]
+            out.append("*".join(terms) if terms else "1")
+        return out
+
+    def __call__(self, X: Any) -> np.ndarray:
+        """Evaluate the basis: ``(k, n_vars) -> (k, n_features)`` (or 1-D in, 1-D out)."""
+        self._require_bound()
+        X, single = _as_samples("X", X, self.n_vars)
+        Zt = self._normalized_features(X)
+        Zt[: self.n_vars] = X.T
+        Z = Zt.T
+        return Z[0].copy() if single else Z
+
+    def _normalized_features(self, X: np.ndarray) -> np.ndarray:
+        """Feature-major ``(N, k)`` monomials of the normalized variables (identity rows normalized too)."""
+        n = self.n_vars
+        Xt = X.T if self.center is None else (X - self.center).T / self.scale[:, None]
+        Xt = np.ascontiguousarray(Xt)
+        # one contiguous multiply per feature: no gather temporaries
+        Zt = np.empty((self.n_features, X.shape[0]))
+        Zt[:n] = Xt
+        if self.constant:
+            Zt[n] = 1.0
+        for tgt, par, var in self._steps:
+            for t, p, v in zip(tgt, par, var):
+                np.multiply(Zt[p], Xt[v], out=Zt[t])
+        return Zt
+
+    def jacobian(self, X: Any) -> np.ndarray:
+        """Analytic d(psi)/dx: ``(n_vars,) -> (n_features, n_vars)`` or batched ``(k, N, n_vars)``."""
+        self._require_bound()
+        X, single = _as_samples("X", X, self.n_vars)
+        Zn = self._normalized_features(X).T
+        rows, cols, low, coef = self._jac
+        J = np.zeros((X.shape[0], self.n_features, self.n_vars))
+        vals = np.where(low >= 0, Zn[:, np.maximum(low, 0)], 1.0) * coef
+        if self.scale is not None:
+            # chain rule through the normalization, except for the raw identity features
+            vals = vals / np.where(rows < self.n_vars, 1.0, self.scale[cols])
+        J[:, rows, cols] = vals
+        return J[0] if single else J
+
+    def symbolic(self, x: Any) -> Any:
+        """The features as a CasADi column vector for a CasADi column ``x`` of length ``n_vars``."""
+        import casadi as ca
+
+        self._require_bound()
+        n = self.n_vars
+        xn = x if self.center is None else (x - ca.DM(self.center)) / ca.DM(self.scale)
+        feats: list[Any] = [xn[i] for i in range(n)]
+        if self.constant:
+            feats.append(ca.DM(1.0))
+        feats += [None] * (self.n_features - len(feats))
+        for tgt, par, var in self._steps:
+            for t, p, v in zip(tgt, par, var):
+                feats[t] = feats[p] * xn[int(v)]
+        feats[:n] = [x[i] for i in range(n)]
+        return ca.vertcat(*feats)
+
+    def to_dict(self) -> dict:
+        return {"type": "Monomials", "degree": self.degree, "n_vars": self.n_vars, "names": self.names,
+                "constant": self.constant,
+                "center": None if self.center is None else self.center.tolist(),
+                "scale": None if self.scale is None else self.scale.tolist()}
+
+    def __repr__(self) -> str:
+        return f"Monomials(degree={self.degree}, n_vars={self.n_vars})"
+
+
+class ReducedLift:
+    """A lift whose first ``n_keep`` features are kept and the rest replaced by ``V.T @ rest``.
+
+    Implements the truncated-SVD basis of (3.56-3.58): ``h_i = sum_j V[j, i] g_j``. Keeping the
+    identity coordinates (``n_keep = n_vars``) preserves ``C = [I 0]``.
+
+    Parameters
+    ----------
+    base : lift
+        The initial basis g (e.g. :class:`Monomials`).
+    V : array_like, shape (base.n_features - n_keep, r)
+        Right singular vectors spanning the retained subspace.
+    n_keep : int
+        Leading features of ``base`` passed through unchanged.
+    """
+
+    def __init__(self, base: Any, V: Any, n_keep: int) -> None:
+        self.base = base
+        self.n_keep = check_int("n_keep", n_keep, 0)
+        self.V = as_matrix("V", V, rows=base.n_features - self.n_keep)
+        self.n_vars = base.n_vars
+
+    @property
+    def n_features(self) -> int:
+        return self.n_keep + self.V.shape[1]
+
+    @property
+    def feature_names(self) -> list[str]:
+        return self.base.feature_names[: self.n_keep] + [f"h{i + 1}" for i in range(self.V.shape[1])]
+
+    def bind(self, n_vars: int, names: Sequence[str] | None = None) -> "ReducedLift":
+        if n_vars != self.n_vars:
+            raise ValueError(f"n_vars: this lift was built for {self.n_vars} variables, received {n_vars}")
+        return self
+
+    def __call__(self, X: Any) -> np.ndarray:
+        G = self.base(X)
+        return np.concatenate([G[..., : self.n_keep], G[..., self.n_keep:] @ self.V], axis=-1)
+
+    def jacobian(self, X: Any) -> np.ndarray:
+        J = self.base.jacobian(X)
+        keep, rest = J[..., : self.n_keep, :], J[..., self.n_keep:, :]
+        return np.concatenate([keep, np.einsum("...jv,jr->...rv", rest, self.V)], axis=-2)
+
+    def symbolic(self, x: Any) -> Any:
+        import casadi as ca
+
+        g = self.base.symbolic(x)
+        return ca.vertcat(g[: self.n_keep], ca.mtimes(ca.DM(self.V.T), g[self.n_keep:]))
+
+    def to_dict(self) -> dict:
+        return {"type": "ReducedLift", "base": self.base.to_dict(), "n_keep": self.n_keep,
+                "V": self.V.tolist()}
+
+    def __repr__(self) -> str:
+        return f"ReducedLift({self.base!r}, n_keep={self.n_keep}, rank={self.V.shape[1]})"
+
+
+def svd_reduce(base: Any, X: Any, *, rank: int | None = None, threshold: float | None = None,
+               n_keep: int | None = None) -> ReducedLift:
+    """Truncated-SVD basis reduction (3.56-3.58) from lifted data.
+
+    Parameters
+    ----------
+    base : lift
+        Initial basis, bound to ``X.shape[1]`` variables.
+    X : array_like, shape (K, n_vars)
+        Snapshots used to build the data matrix Upsilon (3.56).
+    rank : int, optional
+        Number of singular directions kept.
+    threshold : float, optional
+        Keep directions whose singular value exceeds ``threshold * sigma_max``.
+    n_keep : int, optional
+        Leading features kept exactly (default ``n_vars``: the identity coordinates).
+
+    Returns
+    -------
+    ReducedLift
+    """
+    if (rank is None) == (threshold is None):
+        raise ValueError("rank/threshold: expected exactly one of them, received "
+                         f"rank={rank!r}, threshold={threshold!r}")
+    X = as_matrix("X", X, cols=base.n_vars)
+    n_keep = base.n_vars if n_keep is None else check_int("n_keep", n_keep, 0)
+    rest = base(X)[:, n_keep:]
+    # The right singular vectors of Upsilon are the eigenvectors of Upsilon^T Upsilon.
+    s2, V = np.linalg.eigh(rest.T @ rest)
+    order = np.argsort(s2)[::-1]
+    s = np.sqrt(np.clip(s2[order], 0.0, None))
+    V = V[:, order]
+    if rank is not None:
+        r = check_int("rank", rank, 1)
+        if r > V.shape[1]:
+            raise ValueError(f"rank: expected at most {V.shape[1]} (features beyond n_keep), received {r}")
+    else:
+        if not 0 < threshold < 1:
+            raise ValueError(f"threshold: expected a relative singular value in (0, 1), received {threshold}")
+        r = int(np.sum(s > threshold * s[0]))
+    return ReducedLift(base, V[:, :r], n_keep)
+
+
+def lift_from_dict(d: dict) -> Any:
+    """Rebuild a lift from :meth:`to_dict` output."""
+    kind = d.get("type")
+    if kind == "Monomials":
+        return Monomials(d["degree"], d["n_vars"], d.get("names"), d.get("constant", True),
+                         d.get("center"), d.get("scale"))
+    if kind == "ReducedLift":
+        return ReducedLift(lift_from_dict(d["base"]), np.array(d["V"], dtype=float), d["n_keep"])
+    raise ValueError(f"d['type']: expected 'Monomials' or 'ReducedLift', received {kind!r}")

@@ -1,0 +1,171 @@
+"""Least squares for EDMD: chunked normal equations (3.17), LASSO (3.48), duplicate-column removal.
+
+The regression ``min_K ||Phi K - Y||^2`` is solved from the Gram matrix ``G = Phi^T Phi`` and
+``R = Phi^T Y`` accumulated chunk by chunk (:class:`GramAccumulator`), so memory depends on the
+number of features, not on the number of snapshots. Columns are scaled to unit RMS before the solve,
+which keeps the squared conditioning of the normal equations in check; a rank-deficient Gram matrix
+gets the minimum-norm (Moore-Penrose, 3.13) solution.
+"""
+from __future__ import annotations
+
+import logging
+from typing import Any, Callable, Iterable
+
+import numpy as np
+import scipy.linalg as sla
+
+from ._validation import as_matrix, check_positive
+
+__all__ = ["GramAccumulator", "solve_normal", "lasso_gram", "duplicate_columns", "accumulate"]
+
+log = logging.getLogger(__name__)
+
+
+class GramAccumulator:
+    """Accumulates ``G = sum Phi_c^T Phi_c`` and ``R = sum Phi_c^T Y_c`` over chunks.
+
+    Parameters
+    ----------
+    n_features : int
+        Columns of Phi.
+    n_targets : int
+        Columns of Y.
+    """
+
+    def __init__(self, n_features: int, n_targets: int) -> None:
+        self.G = np.zeros((n_features, n_features))
+        self.R = np.zeros((n_features, n_targets))
+        self.count = 0
+
+    def add(self, Phi: np.ndarray, Y: np.ndarray) -> None:
+        """Add one chunk of rows ``Phi (k, n_features)``, ``Y (k, n_targets)``."""
+        if Phi.shape[0] != Y.shape[0]:
+            raise ValueError(f"Y: expected {Phi.shape[0]} rows like Phi, received {Y.shape[0]}")
+        if not (np.all(np.isfinite(Phi)) and np.all(np.isfinite(Y))):
+            raise ValueError("Phi/Y: expected finite lifted data, received NaN or inf "
+                             "(check the snapshots, or lower the degree of the lift)")
+        # BLAS syrk-like products; Phi may be a transposed view (feature-major), which BLAS takes as is.
+        self.G += Phi.T @ Phi
+        self.R += Phi.T @ Y
+        self.count += Phi.shape[0]
+
+    def scaled(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(G_s, R_s, scale)`` with unit-RMS columns: ``G_s = D G D``, ``R_s = D R``."""
+        d = np.sqrt(np.diag(self.G) / max(self.count, 1))
+        scale = np.where(d > 0, 1.0 / np.where(d > 0, d, 1.0), 1.0)
+        return self.G * np.outer(scale, scale), self.R * scale[:, None], scale
+
+
+def duplicate_columns(G: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
+    """Mask of columns that repeat an earlier column exactly (judged from the Gram matrix).
+
+    Two columns ``i < j`` are identical when ``G_ii = G_jj = G_ij``; e.g. a bilinear lift with a
+    constant repeats each input (``1 * u_j = u_j``). Zero columns count as duplicates too.
+
+    Returns
+    -------
+    ndarray of bool, shape (n,)
+        True for each column to drop (the later copy).
+    """
+    d = np.diag(G)
+    n = G.shape[0]
+    drop = d <= 0
+    scale = np.maximum(d[:, None], d[None, :])
+    same = (np.abs(G - d[:, None]) <= rtol * scale) & (np.abs(G - d[None, :]) <= rtol * scale)
+    same &= np.triu(np.ones((n, n), dtype=bool), 1)
+    drop |= same.any(axis=0)
+    return drop
+
+
+def _min_norm_solve(G: np.ndarray, R: np.ndarray, rcond: float) -> np.ndarray:
+    try:
+        c, low = sla.cho_factor(G, check_finite=False)
+        # reciprocal condition estimate from the Cholesky diagonal
+        dg = np.abs(np.diag(c))
+        if dg.min() > np.sqrt(rcond) * dg.max():
+            return sla.cho_solve((c, low), R, check_finite=False)
+    except np.linalg.LinAlgError:
+        pass
+    log.info("Gram matrix is ill-conditioned or singular: using the minimum-norm eigen-solve")
+    s, V = np.linalg.eigh(G)
+    keep = s > rcond * s.max()
+    return (V[:, keep] / s[keep]) @ (V[:, keep].T @ R)
+
+
+def lasso_gram(G: np.ndarray, R: np.ndarray, lam: float, *, max_iter: int = 5000,
+               tol: float = 1e-8) -> np.ndarray:
+    """LASSO (3.48) from the Gram matrix: ``min_K tr(K^T G K) - 2 tr(R^T K) + lam ||K||_1``.
+
+    The objective equals ``||Phi K - Y||^2 + lam ||K||_1`` up to a constant. It is solved by
+    scikit-learn's coordinate descent on the equivalent square problem ``X' = S^(1/2) V^T``,
+    ``Y' = S^(-1/2) V^T R`` (``G = V S V^T``), which has the same Gram matrix and cross term.
+
+    Parameters
+    ----------
+    G : ndarray, shape (p, p)
+    R : ndarray, shape (p, t)
+    lam : float
+        L1 weight lambda >= 0 on the unnormalized squared error, as in (3.48).
+    """
+    from sklearn.linear_model import Lasso
+
+    lam = check_positive("lam", lam, strict=False)
+    if lam == 0:
+        return _min_norm_solve(G, R, 1e-13)
+    s, V = np.linalg.eigh(G)
+    keep = s > 1e-13 * s.max()
+    Xs = np.sqrt(s[keep])[:, None] * V[:, keep].T
+    Ys = (V[:, keep].T @ R) / np.sqrt(s[keep])[:, None]
+    n = Xs.shape[0]
+    # sklearn minimizes (1/(2n)) ||y - Xw||^2 + alpha ||w||_1  =>  alpha = lam / (2 n)
+    model = Lasso(alpha=lam / (2 * n), fit_intercept=False, max_iter=max_iter, tol=tol, precompute=True)
+    model.fit(Xs, Ys)
+    return np.atleast_2d(model.coef_).reshape(R.shape[1], G.shape[0]).T
+
+
+def solve_normal(acc: GramAccumulator, *, lam: float = 0.0, rcond: float = 1e-13,
+                 drop_duplicates: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Solve the accumulated least-squares (or LASSO) problem.
+
+    Parameters
+    ----------
+    acc : GramAccumulator
+    lam : float, default 0
+        L1 weight of (3.48); 0 gives the least-squares solution (3.17).
+    rcond : float
+        Relative eigenvalue cut-off of the (scaled) Gram matrix for the minimum-norm solution.
+    drop_duplicates : bool, default True
+        Remove exactly repeated columns before solving; their coefficients are zero.
+
+    Returns
+    -------
+    K : ndarray, shape (n_features, n_targets)
+    dropped : ndarray of bool, shape (n_features,)
+    """
+    if acc.count == 0:
+        raise ValueError("acc: expected accumulated snapshots, received none")
+    G, R, scale = acc.scaled()
+    dropped = duplicate_columns(G) if drop_duplicates else np.zeros(G.shape[0], dtype=bool)
+    if dropped.any():
+        log.info("dropping %d duplicate lifted columns", int(dropped.sum()))
+    keep = ~dropped
+    Gk, Rk = G[np.ix_(keep, keep)], R[keep]
+    if lam > 0:
+        # the L1 weight applies to the unscaled coefficients: K = D K_s, so |K| = D |K_s| per row;
+        # solve in unscaled coordinates for exactness
+        Ku = lasso_gram(acc.G[np.ix_(keep, keep)], acc.R[keep], lam)
+        K = np.zeros((G.shape[0], R.shape[1]))
+        K[keep] = Ku
+        return K, dropped
+    Ks = _min_norm_solve(Gk, Rk, rcond)
+    K = np.zeros((G.shape[0], R.shape[1]))
+    K[keep] = Ks * scale[keep][:, None]
+    return K, dropped
+
+
+def accumulate(chunks: Iterable[tuple[np.ndarray, np.ndarray]], n_features: int, n_targets: int) -> GramAccumulator:
+    """Accumulate ``(Phi, Y)`` chunks into a :class:`GramAccumulator`."""
+    acc = GramAccumulator(n_features, n_targets)
+    for Phi, Y in chunks:
+        acc.add(Phi, Y)
+    return acc

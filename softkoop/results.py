@@ -1,0 +1,142 @@
+"""The scorecard: each chapter notebook writes its measured numbers beside the thesis's.
+
+A results file ``results/<chapter>.json`` is a list of rows
+``{"id", "description", "thesis", "ours", "unit", "holds"}``. ``thesis`` may be text for a
+qualitative claim; ``holds`` is the honest verdict on the thesis's claim as measured here
+(``True``, ``False``, or ``None`` where the comparison is not meaningful).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+__all__ = ["ResultRow", "write_results", "read_results", "scorecard_markdown", "results_dir"]
+
+_KEYS = ("id", "description", "thesis", "ours", "unit", "holds")
+
+
+@dataclass(frozen=True)
+class ResultRow:
+    """One measured claim.
+
+    Parameters
+    ----------
+    id : str
+        Short unique key, e.g. ``"table3.1-linear-rho3"``.
+    description : str
+        What was measured, with the thesis's equation/table/figure number.
+    thesis : float, str or None
+        The thesis's value or claim.
+    ours : float, str or None
+        What this project measured.
+    unit : str
+        Unit of ``thesis`` and ``ours`` ("" for dimensionless).
+    holds : bool or None
+        Whether the thesis's claim holds in our measurement.
+    """
+
+    id: str
+    description: str
+    thesis: Any
+    ours: Any
+    unit: str
+    holds: bool | None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.id, str) or not self.id:
+            raise ValueError(f"id: expected a non-empty string, received {self.id!r}")
+        if self.holds is not None and not isinstance(self.holds, bool):
+            raise TypeError(f"holds: expected True, False or None, received {self.holds!r}")
+        for name in ("thesis", "ours"):
+            v = getattr(self, name)
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ValueError(f"{name}: expected a finite number or text, received {v!r} (row {self.id})")
+
+
+def results_dir(directory: str | os.PathLike | None = None) -> Path:
+    """Where results go: ``directory``, else ``$SOFTKOOP_RESULTS_DIR``, else ``./results``."""
+    if directory is None:
+        directory = os.environ.get("SOFTKOOP_RESULTS_DIR", "results")
+    return Path(directory)
+
+
+def _plain(v: Any) -> Any:
+    # numpy scalars -> python numbers so that json can write them
+    if hasattr(v, "item") and callable(v.item):
+        try:
+            return v.item()
+        except (ValueError, TypeError):
+            return v
+    return v
+
+
+def write_results(chapter: str, rows: Iterable[ResultRow | dict], directory: str | os.PathLike | None = None) -> Path:
+    """Write ``rows`` to ``<directory>/<chapter>.json`` and return the path.
+
+    Raises
+    ------
+    ValueError
+        On duplicate ids or rows missing a key.
+    """
+    out = []
+    for r in rows:
+        if isinstance(r, dict):
+            missing = [k for k in _KEYS if k not in r]
+            if missing:
+                raise ValueError(f"rows: expected keys {_KEYS}, received a row missing {missing}")
+            r = ResultRow(**{k: _plain(r[k]) for k in _KEYS})
+        else:
+            r = ResultRow(**{k: _plain(getattr(r, k)) for k in _KEYS})
+        out.append(asdict(r))
+    ids = [r["id"] for r in out]
+    dup = sorted({i for i in ids if ids.count(i) > 1})
+    if dup:
+        raise ValueError(f"rows: expected unique ids, received duplicates {dup}")
+    d = results_dir(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    path = d / f"{chapter}.json"
+    path.write_text(json.dumps(out, indent=1) + "\n")
+    return path
+
+
+def read_results(path: str | os.PathLike) -> list[dict]:
+    """Read and validate one results file."""
+    rows = json.loads(Path(path).read_text())
+    if not isinstance(rows, list):
+        raise ValueError(f"path: expected a JSON list of rows in {path}, received {type(rows).__name__}")
+    for r in rows:
+        ResultRow(**{k: r[k] for k in _KEYS})
+    return rows
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v).replace("|", "\\|")
+
+
+def scorecard_markdown(paths: Sequence[str | os.PathLike]) -> str:
+    """One Markdown table of every row of every results file, grouped by chapter."""
+    verdict = {True: "holds", False: "**does not hold**", None: "n/a"}
+    lines = ["# Scorecard", "",
+             "Every number below was measured by executing the chapter notebooks in full mode "
+             "(`make book`). *thesis* is the value or claim of Bruder (2020); *ours* is what this "
+             "package measured; *verdict* says whether the thesis's claim holds in our measurement.", ""]
+    counts = {True: 0, False: 0, None: 0}
+    for p in sorted(paths, key=str):
+        rows = read_results(p)
+        lines += [f"## {Path(p).stem}", "", "| id | claim | thesis | ours | unit | verdict |",
+                  "|---|---|---|---|---|---|"]
+        for r in rows:
+            counts[r["holds"]] += 1
+            lines.append(f"| `{r['id']}` | {_fmt(r['description'])} | {_fmt(r['thesis'])} | {_fmt(r['ours'])} "
+                         f"| {_fmt(r['unit'])} | {verdict[r['holds']]} |")
+        lines.append("")
+    lines.insert(4, f"Totals: {counts[True]} hold, {counts[False]} do not hold, {counts[None]} not applicable.\n")
+    return "\n".join(lines)
