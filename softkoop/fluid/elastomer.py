@@ -186,7 +186,7 @@ def solve_equilibrium(free: Free, elastomer: Elastomer, p: float, load=None, q0=
     except FreeGeometryError:
         return Equilibrium(q, EquilibriumStatus.FAILED, float("inf"))
     scale = max(1e-12, float(np.max(np.abs(S * tau_load))), p * abs(free.jacobian(np.zeros(2))[1]))
-    ok = bool(sol.success) and res <= 1e-8 * scale
+    ok = res <= 1e-8 * scale  # judged on the force balance itself (hybr may stop early at an exact root)
     return Equilibrium(q, EquilibriumStatus.CONVERGED if ok else EquilibriumStatus.FAILED, res)
 
 
