@@ -1,0 +1,167 @@
+"""A Python stand-in for the regulator firmware, on a pseudo-terminal.
+
+:class:`FakeFirmware` opens a pty pair; the host opens :attr:`FakeFirmware.port` (the slave side)
+with pyserial exactly as it would open ``/dev/ttyACM0``. A thread on the master side decodes
+frames, holds the outputs, acknowledges, and zeroes all outputs when no valid frame has arrived
+for ``watchdog`` s (150 ms by default), as the firmware contract in ``book/hardware_protocol.md``
+requires. Faults to stage: dropped or corrupted acknowledgements, silence, a disconnect.
+"""
+from __future__ import annotations
+
+import os
+import select
+import threading
+import time
+import tty
+
+import numpy as np
+
+from .._validation import check_int, check_positive
+from .protocol import (CMD_SET, CMD_ZERO, STATUS_BAD_LENGTH, STATUS_OK, STATUS_WATCHDOG_FIRED, FrameParser,
+                       counts_to_volts, encode_ack)
+
+__all__ = ["FakeFirmware"]
+
+
+class FakeFirmware:
+    """Emulated microcontroller + DAC.
+
+    Parameters
+    ----------
+    n_channels : int
+        Number of DAC channels.
+    watchdog : float, default 0.150
+        Outputs go to zero this long after the last valid frame, s.
+    full_scale : float, default 10.0
+        Volts at 65535 counts.
+
+    Attributes
+    ----------
+    events : list of (float, ndarray)
+        ``(time.monotonic(), counts)`` each time the outputs changed.
+    watchdog_trips : list of float
+        Times the watchdog zeroed the outputs.
+    drop_acks, corrupt_acks : int
+        Number of upcoming acknowledgements to swallow / to send with a wrong CRC.
+    silent : bool
+        Apply frames but never answer.
+    """
+
+    def __init__(self, n_channels: int, watchdog: float = 0.150, full_scale: float = 10.0):
+        self.n_channels = check_int("n_channels", n_channels, 1)
+        self.watchdog = check_positive("watchdog", watchdog)
+        self.full_scale = check_positive("full_scale", full_scale)
+        self.counts = np.zeros(self.n_channels, dtype=np.uint16)
+        self.events: list[tuple[float, np.ndarray]] = []
+        self.watchdog_trips: list[float] = []
+        self.frames_received = 0
+        self.drop_acks = 0
+        self.corrupt_acks = 0
+        self.silent = False
+        self.parser = FrameParser()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._master = self._slave = None
+        self._last_valid = time.monotonic()
+        self._tripped_since_ack = False
+        self.port: str | None = None
+
+    # -- lifecycle ---------------------------------------------------------------------------------
+    def start(self) -> "FakeFirmware":
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        tty.setraw(self._master)
+        self.port = os.ttyname(self._slave)
+        self._last_valid = time.monotonic()
+        self._thread = threading.Thread(target=self._run, name="fake-firmware", daemon=True)
+        self._thread.start()
+        return self
+
+    def disconnect(self) -> None:
+        """Pull the cable: the master side closes, the host's next read/write fails."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+        for fd in (self._master, self._slave):
+            if fd is not None:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self._master = self._slave = None
+
+    stop = disconnect
+
+    def __enter__(self) -> "FakeFirmware":
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.disconnect()
+
+    # -- state -------------------------------------------------------------------------------------
+    def outputs_volts(self) -> np.ndarray:
+        """Volts the DAC holds now, ``(n_channels,)``."""
+        with self._lock:
+            return counts_to_volts(self.counts, self.full_scale)
+
+    def time_of_zero_after(self, t: float) -> float | None:
+        """Earliest time >= ``t`` (``time.monotonic``) at which all outputs were zero, ``None`` if never."""
+        with self._lock:
+            zero_at_t = True                      # outputs start at zero
+            for te, c in self.events:
+                if te <= t:
+                    zero_at_t = not np.any(c)
+                elif zero_at_t:
+                    return t
+                elif not np.any(c):
+                    return te
+            return t if zero_at_t else None
+
+    # -- the firmware ------------------------------------------------------------------------------
+    def _set(self, counts: np.ndarray) -> None:
+        with self._lock:
+            if not np.array_equal(counts, self.counts):
+                self.counts = counts.copy()
+                self.events.append((time.monotonic(), self.counts.copy()))
+
+    def _reply(self, seq: int, status: int) -> None:
+        if self.silent:
+            return
+        if self.drop_acks > 0:
+            self.drop_acks -= 1
+            return
+        frame = bytearray(encode_ack(seq, status, self.counts))
+        if self.corrupt_acks > 0:
+            self.corrupt_acks -= 1
+            frame[-1] ^= 0xFF
+        os.write(self._master, bytes(frame))
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            r, _, _ = select.select([self._master], [], [], 0.002)
+            now = time.monotonic()
+            if r:
+                try:
+                    data = os.read(self._master, 4096)
+                except OSError:
+                    data = b""
+                for f in self.parser.feed(data):
+                    self.frames_received += 1
+                    self._last_valid = time.monotonic()
+                    status = STATUS_WATCHDOG_FIRED if self._tripped_since_ack else STATUS_OK
+                    if f.kind == CMD_ZERO:
+                        self._set(np.zeros(self.n_channels, np.uint16))
+                    elif f.kind == CMD_SET and f.counts.size == self.n_channels:
+                        self._set(f.counts)
+                    elif f.kind == CMD_SET:
+                        status |= STATUS_BAD_LENGTH
+                    else:
+                        continue
+                    self._tripped_since_ack = False
+                    self._reply(f.seq, status)
+            if now - self._last_valid > self.watchdog and np.any(self.counts):
+                self._set(np.zeros(self.n_channels, np.uint16))
+                self.watchdog_trips.append(time.monotonic())
+                self._tripped_since_ack = True

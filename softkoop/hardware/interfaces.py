@@ -1,0 +1,165 @@
+"""The three interfaces a rig is made of: a pressure output, a pose source and a clock.
+
+A *pressure output* takes one command per tick in volts (the Enfield TR-010-g10-s regulators of
+the thesis take 0-10 V, about 0-140 kPa on the laser arm of Ch. 4.3.1 and 0-275 kPa on the
+manipulator of Ch. 5.3) and answers with an :class:`Ack`. ``safe_state()`` vents every channel to
+zero; it is idempotent and never raises, because it is what runs in ``finally`` blocks and in the
+watchdog thread.
+
+A *pose source* keeps the newest :class:`Measurement` it has received; ``latest()`` returns it
+without blocking (``None`` before the first one). The loop judges its age itself.
+
+A *clock* has ``now()`` (monotonic seconds) and ``sleep_until(t)``; see :mod:`.clock`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from .._validation import as_vector
+
+__all__ = ["Measurement", "Ack", "PressureCalibration", "PressureOutput", "PoseSource", "Clock",
+           "HardwareFault"]
+
+
+class HardwareFault(RuntimeError):
+    """A rig cannot be (or can no longer be) driven safely."""
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """One pose sample as received by the host.
+
+    Parameters
+    ----------
+    frame : int
+        The device's frame number (increasing; gaps mean dropped frames).
+    device_time : float
+        The device's own time stamp of the sample in s (its clock, not the host's).
+    receive_time : float
+        Host clock time (``Clock.now()``, s) when the sample arrived.
+    y : ndarray, shape (n,)
+        The measured output in SI units (m).
+    valid : bool
+        False when the device says the sample is not tracked or it contains NaN/inf.
+    """
+
+    frame: int
+    device_time: float
+    receive_time: float
+    y: np.ndarray
+    valid: bool = True
+
+
+@dataclass(frozen=True)
+class Ack:
+    """A pressure output's answer to one command.
+
+    Parameters
+    ----------
+    seq : int
+        Sequence number the device echoed (``-1`` when no answer came).
+    ok : bool
+        The device accepted and applied the command.
+    volts : ndarray, shape (m,)
+        What the device reports it applied (after its own quantization), V.
+    status : str
+        ``"ok"`` or the reason it failed (``"timeout"``, ``"crc"``, ``"seq"``, ...).
+    """
+
+    seq: int
+    ok: bool
+    volts: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    status: str = "ok"
+
+
+@dataclass(frozen=True)
+class PressureCalibration:
+    """Per-channel command limits and an affine volts <-> kPa map, ``p = kpa_per_volt * v + offset``.
+
+    Parameters
+    ----------
+    v_min, v_max : array_like, shape (m,)
+        Command limits in V; the safety filter clamps to these.
+    kpa_per_volt : array_like, shape (m,)
+        Regulator gain in kPa/V (14 kPa/V for 0-10 V -> 0-140 kPa, Ch. 4.3.1; 27.5 for 0-275 kPa,
+        Ch. 5.3).
+    offset_kpa : array_like, shape (m,), optional
+        Pressure at 0 V in kPa (default 0).
+    """
+
+    v_min: np.ndarray
+    v_max: np.ndarray
+    kpa_per_volt: np.ndarray
+    offset_kpa: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        lo = as_vector("v_min", self.v_min)
+        hi = as_vector("v_max", self.v_max, lo.size)
+        gain = as_vector("kpa_per_volt", self.kpa_per_volt, lo.size)
+        off = np.zeros(lo.size) if self.offset_kpa is None else as_vector("offset_kpa", self.offset_kpa, lo.size)
+        if np.any(hi <= lo):
+            raise ValueError(f"v_max: expected v_max > v_min on every channel, received v_min={lo}, v_max={hi}")
+        if np.any(gain <= 0):
+            raise ValueError(f"kpa_per_volt: expected positive gains, received {gain}")
+        for name, v in (("v_min", lo), ("v_max", hi), ("kpa_per_volt", gain), ("offset_kpa", off)):
+            object.__setattr__(self, name, v)
+
+    @classmethod
+    def enfield(cls, m: int, full_scale_kpa: float = 140.0, v_max: float = 10.0) -> "PressureCalibration":
+        """``m`` Enfield TR-010-g10-s channels, 0-``v_max`` V -> 0-``full_scale_kpa`` kPa."""
+        return cls(np.zeros(m), np.full(m, v_max), np.full(m, full_scale_kpa / v_max))
+
+    @property
+    def n_channels(self) -> int:
+        return int(self.v_min.size)
+
+    def to_kpa(self, volts: np.ndarray) -> np.ndarray:
+        """Pressure in kPa for commands ``volts (..., m)``."""
+        return self.kpa_per_volt * np.asarray(volts, float) + self.offset_kpa
+
+    def to_volts(self, kpa: np.ndarray) -> np.ndarray:
+        """Commands in V for pressures ``kpa (..., m)``."""
+        return (np.asarray(kpa, float) - self.offset_kpa) / self.kpa_per_volt
+
+    def as_dict(self) -> dict:
+        return {k: getattr(self, k).tolist() for k in ("v_min", "v_max", "kpa_per_volt", "offset_kpa")}
+
+
+@runtime_checkable
+class PressureOutput(Protocol):
+    """Structural type of a pressure output (see the module docstring)."""
+
+    calibration: PressureCalibration
+
+    def open(self) -> None: ...
+
+    def write(self, volts: np.ndarray, seq: int) -> Ack: ...
+
+    def safe_state(self) -> None: ...
+
+    def close(self) -> None: ...
+
+
+@runtime_checkable
+class PoseSource(Protocol):
+    """Structural type of a pose source (see the module docstring)."""
+
+    n_outputs: int
+
+    def open(self) -> None: ...
+
+    def latest(self) -> Measurement | None: ...
+
+    def close(self) -> None: ...
+
+
+@runtime_checkable
+class Clock(Protocol):
+    """Structural type of a clock: monotonic ``now()`` in s and ``sleep_until(t)``."""
+
+    def now(self) -> float: ...
+
+    def sleep_until(self, t: float) -> None: ...

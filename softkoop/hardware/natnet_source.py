@@ -1,0 +1,135 @@
+"""OptiTrack motion capture (NatNet over unicast UDP) as a pose source.
+
+Packets are decoded with the parsers of the ``natnet`` PyPI package (pinned ``natnet==0.3.0``:
+``PacketBuffer``, ``ServerInfo``, ``DataFrame``, ``Version``); the transport is ours. We do not
+use its ``NatNetClient`` because, in 0.3.0, it writes warnings with ``print``, does not reject a
+packet whose header size disagrees with its length (it parses it anyway), lets one malformed
+packet end its receive thread with an exception, sends a keep-alive before every poll, and gives
+no receive time stamp. Its 4.1 frame-suffix parser also ignores the two precision-timestamp
+words, so suffix flags it reports for 4.1 are wrong; we use only the frame number, the rigid
+body's position and its ``tracking_valid`` flag, which it decodes correctly in 3.0 and 4.1.
+"""
+from __future__ import annotations
+
+import select
+import socket
+import struct
+import time
+
+import numpy as np
+from natnet import DataFrame, PacketBuffer, ServerInfo, Version
+
+from .._validation import check_positive
+from .fake_natnet import NAT_CONNECT, NAT_DISCONNECT, NAT_FRAMEOFDATA, NAT_KEEPALIVE, NAT_SERVERINFO
+from .interfaces import HardwareFault
+from .stream import DatagramPoseSource, MalformedPacket
+
+__all__ = ["NatNetSource"]
+
+
+def _request(message_id: int, text: str = "") -> bytes:
+    body = text.encode() + b"\0"
+    return struct.pack("<HH", message_id, len(body)) + body
+
+
+class NatNetSource(DatagramPoseSource):
+    """One rigid body's position from a NatNet server.
+
+    Parameters
+    ----------
+    server : str, default "127.0.0.1"
+        Motive host.
+    command_port : int, default 1510
+        NatNet command port.
+    rigid_body_id : int, default 1
+        The streamed rigid body to follow.
+    components : sequence of int, default (0, 1, 2)
+        Which position components make ``y`` (e.g. ``(0, 2)`` for a planar task).
+    scale : float, default 1.0
+        Multiplies positions (Motive streams m; use 1e-3 for a server set to mm).
+    clock : Clock, optional
+        Receive time stamps (the loop's clock).
+    local : str, default "127.0.0.1"
+        Local address to bind.
+    connect_timeout : float, default 2.0
+        s to wait for ``NAT_SERVERINFO``.
+    keepalive : float, default 1.0
+        Keep-alive period, s.
+    """
+
+    def __init__(self, server: str = "127.0.0.1", command_port: int = 1510, rigid_body_id: int = 1,
+                 components=(0, 1, 2), scale: float = 1.0, clock=None, local: str = "127.0.0.1",
+                 connect_timeout: float = 2.0, keepalive: float = 1.0):
+        self.components = [int(c) for c in components]
+        if not self.components or any(c not in (0, 1, 2) for c in self.components):
+            raise ValueError(f"components: expected indices in {{0, 1, 2}}, received {components!r}")
+        super().__init__(len(self.components), clock)
+        self.server = (server, int(command_port))
+        self.rigid_body_id = int(rigid_body_id)
+        self.scale = float(scale)
+        self.local = local
+        self.connect_timeout = check_positive("connect_timeout", connect_timeout)
+        self.keepalive = check_positive("keepalive", keepalive)
+        self.server_info: ServerInfo | None = None
+        self.protocol: Version | None = None
+        self._last_keepalive = 0.0
+
+    def _make_socket(self) -> socket.socket:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.bind((self.local, 0))
+        sock.sendto(_request(NAT_CONNECT, "Ping"), self.server)
+        deadline = time.monotonic() + self.connect_timeout
+        while self.server_info is None:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                sock.close()
+                raise HardwareFault(f"NatNet server {self.server[0]}:{self.server[1]} did not answer "
+                                    f"NAT_CONNECT within {self.connect_timeout} s")
+            r, _, _ = select.select([sock], [], [], min(left, 0.1))
+            if r:
+                try:
+                    self._decode(sock.recv(65536))
+                except MalformedPacket:
+                    pass
+        self._last_keepalive = time.monotonic()
+        return sock
+
+    def _idle(self) -> None:
+        now = time.monotonic()
+        if now - self._last_keepalive >= self.keepalive:
+            self._last_keepalive = now
+            self._sock.sendto(_request(NAT_KEEPALIVE), self.server)
+
+    def _decode(self, data: bytes):
+        if len(data) < 4:
+            raise MalformedPacket(f"{len(data)} bytes: shorter than the 4-byte header")
+        message_id, size = struct.unpack_from("<HH", data)
+        if size != len(data) - 4:
+            raise MalformedPacket(f"header says {size} payload bytes, received {len(data) - 4} (truncated?)")
+        buf = PacketBuffer(bytes(data[4:]))
+        try:
+            if message_id == NAT_SERVERINFO:
+                self.server_info = ServerInfo.read_from_buffer(buf, self.protocol)
+                self.protocol = self.server_info.nat_net_protocol_version
+                return None
+            if message_id != NAT_FRAMEOFDATA or self.protocol is None:
+                return None
+            frame = DataFrame.read_from_buffer(buf, self.protocol)
+        except (struct.error, ValueError, UnicodeDecodeError, TypeError, AttributeError) as exc:
+            raise MalformedPacket(f"NatNet message {message_id}: {exc}") from exc
+        if buf.pointer > len(data) - 4:
+            raise MalformedPacket("frame parser ran past the end of the packet")
+        for rb in frame.rigid_bodies or ():
+            if rb.id_num == self.rigid_body_id:
+                y = self.scale * np.asarray(rb.pos, dtype=float)[self.components]
+                valid = rb.tracking_valid is not False
+                return frame.prefix.frame_number, float(frame.suffix.timestamp), y, valid
+        return frame.prefix.frame_number, float(frame.suffix.timestamp), np.full(self.n_outputs, np.nan), False
+
+    def close(self) -> None:
+        if self._sock is not None:
+            try:
+                self._sock.sendto(_request(NAT_DISCONNECT), self.server)
+            except OSError:
+                pass
+        super().close()

@@ -1,0 +1,182 @@
+"""Crash-safe recording of a loop: one SQLite row per tick (WAL mode, one commit per row).
+
+A process killed with ``kill -9`` loses nothing it has committed: in WAL mode each commit is
+appended to the ``-wal`` file before ``append`` returns, and the next reader recovers it. With
+the default ``synchronous="NORMAL"`` this survives a crash of the process, not a power cut; pass
+``synchronous="FULL"`` to survive that too at a cost of an fsync per row. A JSON sidecar
+``<name>.json`` holds the configuration, calibration and package version.
+
+Columns: ``seq, t_mono, t_wall, deadline, lateness, skipped, meas_age, frame, miss, fault,
+solve_time, status``, then ``u_req_i``, ``u_app_i`` (V) and ``y_j`` (m).
+:func:`to_trajectories` turns a recording into :class:`~softkoop.trajectory.Trajectory` segments
+with ``u`` = the APPLIED input.
+"""
+from __future__ import annotations
+
+import json
+import os
+import sqlite3
+import time
+from importlib import metadata as _md
+from pathlib import Path
+
+import numpy as np
+
+from .._validation import check_int
+from ..trajectory import Trajectory
+from .safety import Fault
+
+__all__ = ["Recorder", "read_recording", "read_sidecar", "to_trajectories", "sidecar_path"]
+
+_SCALARS = [("seq", "INTEGER"), ("t_mono", "REAL"), ("t_wall", "REAL"), ("deadline", "REAL"),
+            ("lateness", "REAL"), ("skipped", "INTEGER"), ("meas_age", "REAL"), ("frame", "INTEGER"),
+            ("miss", "INTEGER"), ("fault", "INTEGER"), ("solve_time", "REAL"), ("status", "TEXT")]
+_BAD_MEAS = Fault.MEAS_MISSING | Fault.MEAS_STALE | Fault.MEAS_INVALID | Fault.WATCHDOG
+
+
+def sidecar_path(path: str | os.PathLike) -> Path:
+    """``rec.sqlite`` -> ``rec.json``."""
+    return Path(path).with_suffix(".json")
+
+
+def _version() -> str:
+    try:
+        return _md.version("softkoop")
+    except _md.PackageNotFoundError:
+        return "unknown"
+
+
+class Recorder:
+    """Append one row per tick to an SQLite file.
+
+    Parameters
+    ----------
+    path : str or path
+        The ``.sqlite`` file (created; an existing file is refused unless ``overwrite``).
+    n_inputs, n_outputs : int
+        Widths of ``u_req``/``u_app`` and ``y``.
+    metadata : dict, optional
+        JSON-serializable configuration written to the sidecar (e.g. the TOML config, the
+        calibration's ``as_dict()``).
+    synchronous : {"NORMAL", "FULL"}, default "NORMAL"
+    overwrite : bool, default False
+    """
+
+    def __init__(self, path, n_inputs: int, n_outputs: int, metadata: dict | None = None,
+                 synchronous: str = "NORMAL", overwrite: bool = False):
+        self.path = Path(path)
+        self.n_inputs = check_int("n_inputs", n_inputs, 1)
+        self.n_outputs = check_int("n_outputs", n_outputs, 1)
+        if synchronous not in ("NORMAL", "FULL"):
+            raise ValueError(f"synchronous: expected 'NORMAL' or 'FULL', received {synchronous!r}")
+        if self.path.exists() and not overwrite:
+            raise FileExistsError(f"path: {self.path} exists; pass overwrite=True to replace it")
+        for p in (self.path, Path(str(self.path) + "-wal"), Path(str(self.path) + "-shm")):
+            if p.exists():
+                p.unlink()
+        self.columns = [c for c, _ in _SCALARS] + [f"u_req_{i}" for i in range(self.n_inputs)] \
+            + [f"u_app_{i}" for i in range(self.n_inputs)] + [f"y_{j}" for j in range(self.n_outputs)]
+        types = [t for _, t in _SCALARS] + ["REAL"] * (2 * self.n_inputs + self.n_outputs)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._db = sqlite3.connect(str(self.path), isolation_level=None, check_same_thread=False)
+        self._db.execute("PRAGMA journal_mode=WAL")
+        self._db.execute(f"PRAGMA synchronous={synchronous}")
+        self._db.execute("CREATE TABLE ticks (" + ", ".join(f"{c} {t}" for c, t in zip(self.columns, types)) + ")")
+        self._insert = f"INSERT INTO ticks VALUES ({', '.join('?' * len(self.columns))})"
+        side = {"format": "softkoop.hardware.recording/1", "softkoop_version": _version(),
+                "created_wall": time.time(), "n_inputs": self.n_inputs, "n_outputs": self.n_outputs,
+                "columns": self.columns, "metadata": metadata or {}}
+        tmp = sidecar_path(self.path).with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(side, indent=1, default=str))
+        os.replace(tmp, sidecar_path(self.path))
+        self.rows_written = 0
+
+    def append(self, row: dict) -> None:
+        """Commit one tick. ``row`` has the scalar columns plus ``u_req (m,)``, ``u_app (m,)``, ``y (n,)``."""
+        vals = [row.get(c) for c, _ in _SCALARS]
+        vals[-1] = None if vals[-1] is None else str(vals[-1])
+        for key, n in (("u_req", self.n_inputs), ("u_app", self.n_inputs), ("y", self.n_outputs)):
+            v = row.get(key)
+            a = np.full(n, np.nan) if v is None else np.asarray(v, float).reshape(-1)
+            if a.size != n:
+                a = np.full(n, np.nan)   # a malformed request is recorded as NaN, never dropped
+            vals += [None if not np.isfinite(x) else float(x) for x in a]
+        for i, v in enumerate(vals):
+            if isinstance(v, (np.integer, np.floating, np.bool_)):
+                vals[i] = v.item()
+        self._db.execute(self._insert, vals)
+        self.rows_written += 1
+
+    def close(self) -> None:
+        if self._db is not None:
+            self._db.close()
+            self._db = None
+
+    def __enter__(self) -> "Recorder":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def read_recording(path) -> dict[str, np.ndarray]:
+    """All columns of a recording as arrays (``u_req``, ``u_app``, ``y`` stacked to ``(T, m)``/``(T, n)``;
+    missing values are NaN). Readable while the writer runs or after it was killed."""
+    db = sqlite3.connect(f"file:{Path(path)}?mode=ro", uri=True)
+    try:
+        cur = db.execute("SELECT * FROM ticks ORDER BY rowid")
+        names = [d[0] for d in cur.description]
+        rows = cur.fetchall()
+    finally:
+        db.close()
+    out: dict[str, np.ndarray] = {}
+    cols = list(zip(*rows)) if rows else [[] for _ in names]
+    for name, col in zip(names, cols):
+        if name == "status":
+            out[name] = np.array(col, dtype=object)
+        elif not any(name.startswith(p) for p in ("u_req_", "u_app_", "y_")):
+            out[name] = np.array([np.nan if v is None else v for v in col], dtype=float)
+    for prefix in ("u_req", "u_app", "y"):
+        keys = [n for n in names if n.startswith(prefix + "_")]
+        idx = [names.index(k) for k in keys]
+        out[prefix] = np.array([[np.nan if r[i] is None else r[i] for i in idx] for r in rows],
+                               dtype=float).reshape(len(rows), len(keys))
+    return out
+
+
+def read_sidecar(path) -> dict:
+    """The JSON sidecar of a recording."""
+    return json.loads(sidecar_path(path).read_text())
+
+
+def to_trajectories(path, min_length: int = 2, split_on_faults: bool = True) -> list[Trajectory]:
+    """Turn a recording into trajectories for fitting, with ``u`` = the applied input.
+
+    Rows whose measurement was missing, stale or invalid, rows after a skipped period (the
+    sampling was not uniform) and rows with non-finite values end a segment; segments shorter than
+    ``min_length`` are dropped. Times are the nominal tick deadlines relative to the segment start.
+    """
+    min_length = check_int("min_length", min_length, 2)
+    rec = read_recording(path)
+    T = rec["seq"].size
+    ok = np.isfinite(rec["y"]).all(axis=1) & np.isfinite(rec["u_app"]).all(axis=1)
+    if split_on_faults:
+        bad_meas = (rec["fault"].astype(np.int64) & int(_BAD_MEAS)) != 0
+        ok &= ~bad_meas
+    start_new = (rec["skipped"] > 0) if T else np.zeros(0, bool)
+    out, seg = [], []
+
+    def flush():
+        if len(seg) >= min_length:
+            i = np.array(seg)
+            t = rec["deadline"][i] - rec["deadline"][i[0]]
+            out.append(Trajectory(t, rec["y"][i], rec["u_app"][i], meta={"source": str(path), "rows": (int(i[0]), int(i[-1]))}))
+        seg.clear()
+
+    for k in range(T):
+        if not ok[k] or start_new[k]:
+            flush()
+        if ok[k]:
+            seg.append(k)
+    flush()
+    return out

@@ -1,0 +1,131 @@
+"""Pressure regulators driven through a microcontroller + DAC on a serial port (pyserial).
+
+Each :meth:`SerialRegulator.write` sends one ``command`` frame of :mod:`.protocol` and waits up
+to ``ack_timeout`` for the acknowledgement echoing its sequence number. The firmware zeroes every
+output 150 ms after the last valid frame, which is the only protection that survives a dead host;
+:meth:`SerialRegulator.safe_state` zeroes them at once and never raises.
+"""
+from __future__ import annotations
+
+import logging
+import threading
+import time
+
+import numpy as np
+import serial
+
+from .._validation import check_positive
+from .interfaces import Ack, PressureCalibration
+from .protocol import ACK, STATUS_OK, FrameParser, counts_to_volts, encode_command, encode_zero, volts_to_counts
+
+__all__ = ["SerialRegulator"]
+
+log = logging.getLogger(__name__)
+
+
+class SerialRegulator:
+    """A :class:`~softkoop.hardware.PressureOutput` over a serial port.
+
+    Parameters
+    ----------
+    port : str
+        Device path or pyserial URL (``/dev/ttyACM0``, ``loop://``, a pty path).
+    calibration : PressureCalibration
+        Channel count, limits and volts <-> kPa map.
+    baudrate : int, default 115200
+    ack_timeout : float, default 0.02
+        Longest wait for an acknowledgement, s.
+    full_scale : float, default 10.0
+        Volts at 65535 counts.
+    """
+
+    def __init__(self, port: str, calibration: PressureCalibration, baudrate: int = 115200,
+                 ack_timeout: float = 0.02, full_scale: float = 10.0):
+        self.port = str(port)
+        self.calibration = calibration
+        self.baudrate = int(baudrate)
+        self.ack_timeout = check_positive("ack_timeout", ack_timeout)
+        self.full_scale = check_positive("full_scale", full_scale)
+        self._ser: serial.Serial | None = None
+        self._parser = FrameParser()
+        self._lock = threading.RLock()
+        self._zero_seq = 0xF000
+        self.acks_missing = 0
+
+    def open(self) -> None:
+        with self._lock:
+            if self._ser is None:
+                self._ser = serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=0.001,
+                                                  write_timeout=0.05)
+                self._ser.reset_input_buffer()
+
+    @property
+    def is_open(self) -> bool:
+        return self._ser is not None
+
+    def _exchange(self, frame: bytes, seq: int, timeout: float) -> Ack:
+        ser = self._ser
+        if ser is None:
+            raise serial.SerialException(f"{self.port}: not open")
+        ser.write(frame)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            data = ser.read(max(1, ser.in_waiting))
+            for f in self._parser.feed(data):
+                if f.kind == ACK and f.seq == (seq & 0xFFFF):
+                    ok = f.status & 0x02 == 0
+                    return Ack(int(seq), ok, counts_to_volts(f.counts, self.full_scale),
+                               "ok" if f.status == STATUS_OK else f"status=0x{f.status:02x}")
+        self.acks_missing += 1
+        return Ack(-1, False, np.zeros(0), "timeout")
+
+    def write(self, volts: np.ndarray, seq: int) -> Ack:
+        """Send ``volts (m,)`` with sequence number ``seq``; returns the acknowledgement.
+
+        Raises
+        ------
+        ValueError
+            For a wrong length, non-finite values or values outside the calibration limits (these
+            are never encoded; the safety filter should have stopped them).
+        serial.SerialException
+            When the port is gone.
+        """
+        v = np.asarray(volts, dtype=float)
+        m = self.calibration.n_channels
+        if v.shape != (m,) or not np.all(np.isfinite(v)):
+            raise ValueError(f"volts: expected {m} finite values, received {volts!r}")
+        if np.any(v < self.calibration.v_min) or np.any(v > self.calibration.v_max):
+            raise ValueError(f"volts: expected values within [{self.calibration.v_min}, {self.calibration.v_max}], "
+                             f"received {v}")
+        with self._lock:
+            return self._exchange(encode_command(seq, volts_to_counts(v, self.full_scale)), seq, self.ack_timeout)
+
+    def safe_state(self) -> None:
+        """Zero every channel now (a ``zero`` frame, sent up to 3 times until acknowledged). Never raises."""
+        try:
+            with self._lock:
+                for _ in range(3):
+                    self._zero_seq = 0xF000 + (self._zero_seq + 1) % 0x1000
+                    if self._exchange(encode_zero(self._zero_seq), self._zero_seq, self.ack_timeout).ok:
+                        return
+                log.warning("%s: zero command not acknowledged; relying on the firmware watchdog", self.port)
+        except Exception as exc:  # never raise from the safe state
+            log.warning("%s: safe_state failed (%s); relying on the firmware watchdog", self.port, exc)
+
+    def close(self) -> None:
+        """``safe_state()`` then close the port. Never raises."""
+        self.safe_state()
+        with self._lock:
+            if self._ser is not None:
+                try:
+                    self._ser.close()
+                except Exception as exc:
+                    log.warning("%s: close failed (%s)", self.port, exc)
+                self._ser = None
+
+    def __enter__(self) -> "SerialRegulator":
+        self.open()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

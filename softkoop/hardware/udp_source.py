@@ -1,0 +1,68 @@
+"""A generic UDP pose source for trackers without NatNet (a webcam laser-dot tracker, a PhaseSpace bridge).
+
+The sender pushes one datagram per sample to the host's port (all little-endian)::
+
+    magic "SKP1" | frame:u32 | device_time:f64 | valid:u8 | n:u8 | y:f64 * n
+
+:func:`encode_pose` builds one; any language can produce it with a few lines. The host side is
+:class:`UdpPoseSource`, which inherits the guards of :class:`~softkoop.hardware.stream.DatagramPoseSource`
+(truncated/garbage packets dropped, repeated and out-of-order frames dropped, gaps counted).
+"""
+from __future__ import annotations
+
+import socket
+import struct
+
+import numpy as np
+
+from .stream import DatagramPoseSource, MalformedPacket
+
+__all__ = ["MAGIC", "encode_pose", "UdpPoseSource"]
+
+MAGIC = b"SKP1"
+_HEAD = struct.Struct("<4sIdBB")
+
+
+def encode_pose(frame: int, device_time: float, y, valid: bool = True) -> bytes:
+    """One pose datagram: ``frame`` (uint32), ``device_time`` (s), ``y (n,)`` (m), ``valid``."""
+    yv = np.asarray(y, dtype="<f8").ravel()
+    return _HEAD.pack(MAGIC, frame & 0xFFFFFFFF, float(device_time), 1 if valid else 0, yv.size) + yv.tobytes()
+
+
+class UdpPoseSource(DatagramPoseSource):
+    """Listen on ``host:port`` for pose datagrams of ``n_outputs`` values.
+
+    Parameters
+    ----------
+    n_outputs : int
+        Expected length of ``y``.
+    port : int, default 0
+        0 picks a free port (read :attr:`port` after ``open()``).
+    host : str, default "127.0.0.1"
+    clock : Clock, optional
+        Receive time stamps (the loop's clock).
+    """
+
+    def __init__(self, n_outputs: int, port: int = 0, host: str = "127.0.0.1", clock=None):
+        super().__init__(n_outputs, clock)
+        self.host, self._port = host, int(port)
+
+    @property
+    def port(self) -> int:
+        return self._sock.getsockname()[1] if self._sock is not None else self._port
+
+    def _make_socket(self) -> socket.socket:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.bind((self.host, self._port))
+        return sock
+
+    def _decode(self, data: bytes):
+        if len(data) < _HEAD.size:
+            raise MalformedPacket(f"{len(data)} bytes: shorter than the {_HEAD.size}-byte header")
+        magic, frame, t_dev, valid, n = _HEAD.unpack_from(data)
+        if magic != MAGIC:
+            raise MalformedPacket(f"bad magic {magic!r}")
+        if len(data) != _HEAD.size + 8 * n:
+            raise MalformedPacket(f"{n} values announced, {len(data) - _HEAD.size} payload bytes received")
+        y = np.frombuffer(data, dtype="<f8", count=n, offset=_HEAD.size).astype(float)
+        return frame, t_dev, y, bool(valid)
