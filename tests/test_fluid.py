@@ -221,3 +221,20 @@ def test_no_equilibrium_beyond_the_fold_raises():
     el = fl.LinearElastomer(1.5e4, 1.2, 0.15)
     with pytest.raises(fl.EquilibriumError, match=r"pressures\[\d+\] = .* Pa: no equilibrium"):
         fl.equilibrium_path(FREE, el, np.linspace(0.0, 300e3, 31))
+
+
+def test_three_component_zonotope_volume_is_parallelepiped():
+    # three generators in (F_z, M_x, M_z): the zonotope is a parallelepiped of volume |det G|
+    arr = ds.thesis_platform()
+    z = fl.force_zonotope(arr, [0.0, 0.0], components=("F_z", "M_x", "M_z"))
+    assert z.dim == 3 and len(z.vertices) == 8
+    assert z.measure == pytest.approx(abs(np.linalg.det(z.generators)), rel=1e-9)
+
+
+def test_flat_zonotope_has_zero_measure_and_segment_vertices():
+    arr = ds.thesis_platform().subset([2])
+    z = fl.force_zonotope(arr, [0.0, 0.0])
+    assert z.rank == 1 and z.measure == 0.0 and z.margin == 0.0 and not z.has_authority()
+    v = z.vertices
+    assert len(v) == 2
+    np.testing.assert_allclose(sorted(np.linalg.norm(v, axis=1)), [0.0, np.linalg.norm(z.generators[0])])
