@@ -2,4 +2,5 @@
 from .base import Plant
 from .three_link import ThreeLinkArm, ThreeLinkParams
 
-__all__ = ["Plant", "ThreeLinkArm", "ThreeLinkParams"]
+__all__ = ["Plant", "ThreeLinkArm", "ThreeLinkParams", "SoftArm", "SoftArmParams"]
+from .soft_arm import SoftArm, SoftArmParams  # noqa: E402
