@@ -119,6 +119,8 @@ def test_stiffness_regression_matches_pseudoinverse_with_noise():
     np.testing.assert_allclose([reg.K_[0, 0], reg.K_[0, 1], reg.K_[1, 1]], np.linalg.pinv(Q) @ T, rtol=1e-8)
     with pytest.raises(ValueError, match="p: expected shape"):
         fl.StiffnessRegression(FREE).fit(q, p[:-1])
+    with pytest.raises(ValueError, match=r"load: expected shape \(2,\) or \(31, 2\)"):
+        fl.StiffnessRegression(FREE).fit(q, p, np.zeros((3, 2)))
 
 
 def test_synthetic_data_is_seeded():

@@ -62,8 +62,13 @@ class StiffnessRegression:
         p = as_vector("p", p, q.shape[0])
         if q.shape[0] < 2:
             raise ValueError(f"q: expected at least 2 samples to fit 3 stiffness entries, received {q.shape[0]}")
-        tau_load = np.zeros_like(q) if load is None else np.broadcast_to(
-            as_matrix("load", np.atleast_2d(load), cols=2), q.shape)
+        if load is None:
+            tau_load = np.zeros_like(q)
+        else:
+            tau_load = as_matrix("load", np.atleast_2d(load), cols=2)
+            if tau_load.shape[0] not in (1, q.shape[0]):
+                raise ValueError(f"load: expected shape (2,) or ({q.shape[0]}, 2), received {np.shape(load)}")
+            tau_load = np.broadcast_to(tau_load, q.shape)
         # At equilibrium tau_q + tau_elast + tau_load = 0 with tau_elast = -K q, so K q = tau_q + tau_load.
         T = (self.free.generalized_force(q, p) + tau_load).reshape(-1)            # (2.12) T
         Q = np.zeros((2 * q.shape[0], 3))                                          # (2.12) Q
