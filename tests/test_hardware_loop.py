@@ -315,3 +315,20 @@ def test_whole_stack_serial_and_natnet_then_a_stalled_stream_zeroes_at_the_firmw
         # the firmware was zeroed within the age limit (5 periods) plus 0.1 s of margin for a shared machine
         assert t_zero - stall["t"] <= 5.0 / rate + 0.1
         assert emu.y[0] > 0.05                    # it was actually driving the plant
+
+
+@pytest.mark.timeout(30)
+def test_dropped_samples_are_ridden_through(tmp_path):
+    """30% of the samples never arrive; with max_age 3.5 periods up to two drops in a row are harmless."""
+    rec = Recorder(tmp_path / "d.sqlite", 2, 2)
+    loop, rig, _ = make(faults=FaultSpec(dropout=0.3), recorder=rec,
+                        settings=LoopSettings(watchdog_thread=False, max_age=3.5, max_bad_measurements=5))
+    with loop:
+        rep = loop.run(n_ticks=200)
+    rec.close()
+    from softkoop.hardware import read_recording
+    r = read_recording(tmp_path / "d.sqlite")
+    gaps = np.diff(r["frame"])
+    assert rep.status is LoopStatus.COMPLETED
+    assert np.sum(gaps == 0) > 20                 # ticks that saw no new sample
+    assert np.allclose(rig.plant.y, 0.3, atol=0.03)

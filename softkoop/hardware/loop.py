@@ -12,7 +12,9 @@ measurements go stale. ``safe_state()`` is called in ``finally``: after every ru
 exception and on SIGINT (``KeyboardInterrupt``).
 
 The controller contract: ``controller.step(y, reference_window) -> result`` with ``result.u (m,)``,
-optionally ``result.u_plan (Nh, m)``, ``result.status`` (an Enum) and ``result.solve_time`` (s).
+optionally ``result.u_plan (Nh, m)``, ``result.status`` (an Enum) and ``result.solve_time`` (s). If
+the controller has ``observe_applied(u)``, it is told the command actually applied each tick
+(after clamping, slew limiting or a fallback), so that its input history matches the rig's.
 """
 from __future__ import annotations
 
@@ -375,6 +377,9 @@ class ControlLoop:
                     fault |= stopping
                     applied = np.zeros(self.m)
                 plan.last = applied
+                hook = getattr(self.controller, "observe_applied", None)
+                if callable(hook):
+                    hook(applied)
                 counts.update(f.name for f in Fault if f and f in fault)
                 lateness.append(late)
                 solve_times.append(solve_time)

@@ -64,9 +64,12 @@ class SafetyFilter:
     max_slew : float or array_like (m,), optional
         Largest change of the applied command per tick in V (``None``: unlimited). Decreases
         towards zero are never limited: venting is always allowed.
+    tolerance : float, default 1e-6
+        Clamping by less than this (V, e.g. a solver's feasibility tolerance) is not flagged.
     """
 
-    def __init__(self, lo, hi, max_slew=None):
+    def __init__(self, lo, hi, max_slew=None, tolerance: float = 1e-6):
+        self.tolerance = float(tolerance)
         self.lo = as_vector("lo", lo)
         self.hi = as_vector("hi", hi, self.lo.size)
         if np.any(self.hi < self.lo):
@@ -105,7 +108,7 @@ class SafetyFilter:
             self.previous = applied
             return SafetyResult(applied, Fault.CMD_INVALID)
         applied = np.clip(u, self.lo, self.hi)
-        if not np.array_equal(applied, u):
+        if np.max(np.abs(applied - u)) > self.tolerance:
             fault |= Fault.CMD_CLAMPED
         if self.max_slew is not None:
             up = self.previous + self.max_slew

@@ -1,0 +1,57 @@
+"""An open-loop "controller" that plays an input table, for data collection through the control loop.
+
+Use it with the loop's callable reference so that row ``k`` of the table is applied at tick ``k``
+even when ticks are skipped::
+
+    player = Playback(u)                       # u (T, m), e.g. softkoop.inputs.ramp_and_hold(...)
+    ControlLoop(rate, out, src, player, reference=player.window, ...)
+"""
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+from .._validation import as_matrix, check_int
+
+__all__ = ["Playback", "PlaybackStatus", "PlaybackResult"]
+
+
+class PlaybackStatus(enum.Enum):
+    OPTIMAL = "optimal"   # named like the MPC statuses so that recordings read the same
+
+
+@dataclass(frozen=True)
+class PlaybackResult:
+    """``u (m,)`` now, ``u_plan (Nh, m)`` the next rows of the table."""
+
+    u: np.ndarray
+    u_plan: np.ndarray
+    status: PlaybackStatus = PlaybackStatus.OPTIMAL
+    solve_time: float = 0.0
+
+
+class Playback:
+    """Apply ``u[k]`` at tick ``k`` (the last row is held after the end).
+
+    Parameters
+    ----------
+    u : array_like, shape (T, m)
+        Input table in V.
+    horizon : int, default 10
+        Rows handed out as the plan (used if a tick falls back to the shifted plan).
+    """
+
+    def __init__(self, u, horizon: int = 10):
+        self.u = as_matrix("u", u)
+        self.horizon = check_int("horizon", horizon, 1)
+
+    def window(self, k: int, horizon: int | None = None) -> np.ndarray:
+        """Rows ``k .. k + horizon - 1`` of the table (the last row repeats)."""
+        idx = np.clip(np.arange(k, k + (horizon or self.horizon)), 0, self.u.shape[0] - 1)
+        return self.u[idx]
+
+    def step(self, y, window) -> PlaybackResult:
+        w = np.asarray(window, float)
+        return PlaybackResult(w[0].copy(), w.copy())

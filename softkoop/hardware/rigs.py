@@ -1,0 +1,130 @@
+"""Build a rig (pressure output + pose source + clock) from a configuration dictionary (a TOML table).
+
+Three kinds of rig::
+
+    [rig]
+    kind = "sim"         # a softkoop.systems plant behind SimRig; clock = "fake" runs as fast as it can
+    kind = "emulated"    # the same plant behind the real transports: FakeFirmware on a pty + a fake
+                         # NatNet server fed by a PlantEmulator thread (a dress rehearsal, real time)
+    kind = "hardware"    # SerialRegulator on `port` + a NatNet or UDP pose source
+
+Keys (all optional except where a kind needs them): ``plant`` (class name in
+:mod:`softkoop.systems`), ``plant_kwargs`` (table), ``channels``, ``full_scale_kpa`` (140),
+``v_max`` (10), ``port``, ``baudrate``, ``clock`` ("real" or "fake", sim only), ``frame_rate``
+(emulated), ``natnet_version`` (emulated, e.g. [4, 1]), ``faults`` (table of
+:class:`FaultSpec` fields, sim only), and a ``[source]`` table for hardware:
+``kind = "natnet"`` (``server``, ``command_port``, ``rigid_body_id``, ``components``, ``scale``)
+or ``kind = "udp"`` (``port``, ``n_outputs``).
+"""
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .clock import FakeClock, MonotonicClock
+from .fake_firmware import FakeFirmware
+from .fake_natnet import FakeNatNetServer
+from .interfaces import PressureCalibration
+from .natnet_source import NatNetSource
+from .serial_regulator import SerialRegulator
+from .simrig import FaultSpec, PlantEmulator, SimRig
+from .udp_source import UdpPoseSource
+
+__all__ = ["Rig", "build_plant", "build_rig"]
+
+
+@dataclass
+class Rig:
+    """What :func:`build_rig` returns; use it as a context manager to stop emulators afterwards."""
+
+    output: object
+    source: object
+    clock: object
+    calibration: PressureCalibration
+    plant: object | None = None
+    emulator: PlantEmulator | None = None
+    firmware: FakeFirmware | None = None
+    server: FakeNatNetServer | None = None
+    _stack: contextlib.ExitStack = field(default_factory=contextlib.ExitStack, repr=False)
+
+    def close(self) -> None:
+        self._stack.close()
+
+    def __enter__(self) -> "Rig":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def build_plant(name: str, kwargs: dict | None = None):
+    """An instance of ``softkoop.systems.<name>(**kwargs)``."""
+    import softkoop.systems as systems
+
+    cls = getattr(systems, name, None)
+    if cls is None or not callable(cls):
+        raise ValueError(f"rig.plant: expected a plant class of softkoop.systems, received {name!r}")
+    return cls(**(kwargs or {}))
+
+
+def _calibration(cfg: dict, m: int, plant=None) -> PressureCalibration:
+    """Enfield channels from the config; a simulated plant's ``u_bounds`` unless ``v_max`` is given."""
+    m = int(cfg.get("channels", m))
+    full, v_max = float(cfg.get("full_scale_kpa", 140.0)), float(cfg.get("v_max", 10.0))
+    if plant is not None and "v_max" not in cfg:
+        lo, hi = (np.asarray(b, float) for b in plant.u_bounds)
+        return PressureCalibration(lo, hi, np.full(lo.size, full / v_max))
+    return PressureCalibration.enfield(m, full, v_max)
+
+
+def build_rig(config: dict, plant=None) -> Rig:
+    """Build the rig described by ``config["rig"]`` (and ``config["source"]``); see the module docstring.
+
+    Parameters
+    ----------
+    config : dict
+        The parsed TOML configuration.
+    plant : Plant, optional
+        Use this plant instead of ``rig.plant`` (sim and emulated kinds).
+    """
+    cfg = dict(config.get("rig", {}))
+    kind = cfg.get("kind", "sim")
+    if kind in ("sim", "emulated") and plant is None:
+        if "plant" not in cfg:
+            raise ValueError(f"rig.plant: a {kind!r} rig needs a plant class name, received none")
+        plant = build_plant(cfg["plant"], cfg.get("plant_kwargs"))
+    if kind == "sim":
+        clock = FakeClock() if cfg.get("clock", "real") == "fake" else MonotonicClock()
+        cal = _calibration(cfg, plant.n_inputs, plant)
+        sim = SimRig(plant, clock, cal, FaultSpec(**cfg.get("faults", {})), seed=int(cfg.get("seed", 0)))
+        return Rig(sim.output, sim.source, clock, cal, plant)
+    clock = MonotonicClock()
+    if kind == "emulated":
+        cal = _calibration(cfg, plant.n_inputs, plant)
+        rig = Rig(None, None, clock, cal, plant)
+        rig.firmware = rig._stack.enter_context(FakeFirmware(cal.n_channels, full_scale=float(cfg.get("v_max", 10.0))))
+        rig.server = rig._stack.enter_context(FakeNatNetServer(tuple(cfg.get("natnet_version", (4, 1)))))
+        rig.emulator = PlantEmulator(plant, rig.firmware, rig.server, frame_rate=cfg.get("frame_rate"))
+        rig._stack.enter_context(rig.emulator.start(**cfg.get("reset_kwargs", {})))
+        rig.output = SerialRegulator(rig.firmware.port, cal, full_scale=float(cfg.get("v_max", 10.0)))
+        n = min(3, plant.n_outputs)
+        rig.source = NatNetSource(command_port=rig.server.command_port, components=tuple(range(n)), clock=clock)
+        return rig
+    if kind == "hardware":
+        if "port" not in cfg:
+            raise ValueError("rig.port: a 'hardware' rig needs the regulator's serial port, received none")
+        cal = _calibration(cfg, int(cfg.get("channels", 3)))
+        out = SerialRegulator(cfg["port"], cal, baudrate=int(cfg.get("baudrate", 115200)),
+                              full_scale=float(cfg.get("v_max", 10.0)))
+        src_cfg = dict(config.get("source", {}))
+        skind = src_cfg.pop("kind", "natnet")
+        if skind == "natnet":
+            src = NatNetSource(clock=clock, **src_cfg)
+        elif skind == "udp":
+            src = UdpPoseSource(int(src_cfg.pop("n_outputs")), clock=clock, **src_cfg)
+        else:
+            raise ValueError(f"source.kind: expected 'natnet' or 'udp', received {skind!r}")
+        return Rig(out, src, clock, cal)
+    raise ValueError(f"rig.kind: expected 'sim', 'emulated' or 'hardware', received {kind!r}")

@@ -1,0 +1,101 @@
+"""`softkoop collect` and `softkoop run` from TOML files, on a simulated and on an emulated rig."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import softkoop as sk
+from softkoop.cli import main
+from softkoop.hardware import read_recording, read_sidecar, to_trajectories
+
+SIM = """
+[rig]
+kind = "sim"
+plant = "ThreeLinkArm"
+clock = "fake"
+[loop]
+duration = {duration}
+watchdog_thread = false
+[collect]
+output = "{out}"
+ramp_time = 1.0
+stagger = 0.3
+seed = 3
+"""
+
+
+@pytest.mark.timeout(60)
+def test_collect_then_fit_then_run(tmp_path):
+    cfg = tmp_path / "sim.toml"
+    cfg.write_text(SIM.format(duration=6.0, out=(tmp_path / "c.sqlite").as_posix()))
+    assert main(["collect", str(cfg), "--no-progress"]) == 0
+    r = read_recording(tmp_path / "c.sqlite")
+    assert r["seq"].size == 120 and np.isfinite(r["y"]).all()
+    assert np.ptp(r["u_app"], axis=0).min() > 0.3                      # the inputs were excited
+    side = read_sidecar(tmp_path / "c.sqlite")
+    assert side["metadata"]["mode"] == "collect" and side["metadata"]["config"]["rig"]["plant"] == "ThreeLinkArm"
+    with pytest.raises(FileExistsError):
+        main(["collect", str(cfg), "--no-progress"])
+
+    trajs = to_trajectories(tmp_path / "c.sqlite")
+    model = sk.LinearKoopman(sk.Monomials(degree=1)).fit(trajs)
+    model.save(tmp_path / "m.npz")
+    target = trajs[0].y[60]
+    np.save(tmp_path / "ref.npy", np.tile(target, (200, 1)))
+    run_cfg = tmp_path / "run.toml"
+    run_cfg.write_text(f"""
+[rig]
+kind = "sim"
+plant = "ThreeLinkArm"
+clock = "fake"
+[loop]
+duration = 4.0
+watchdog_thread = false
+[run]
+model = "{(tmp_path / 'm.npz').as_posix()}"
+reference = "{(tmp_path / 'ref.npy').as_posix()}"
+output = "{(tmp_path / 'r.sqlite').as_posix()}"
+horizon = 10
+weights = {{ running = 10.0, input = 0.001 }}
+""")
+    assert main(["run", str(run_cfg), "--no-progress"]) == 0
+    rr = read_recording(tmp_path / "r.sqlite")
+    err0 = np.linalg.norm(rr["y"][0] - target)
+    err1 = np.linalg.norm(rr["y"][-1] - target)
+    assert err1 < 0.5 * err0                                           # it moved towards the reference
+
+
+@pytest.mark.timeout(60)
+def test_collect_on_the_emulated_rig_goes_through_pty_and_natnet(tmp_path):
+    cfg = tmp_path / "emu.toml"
+    cfg.write_text(f"""
+[rig]
+kind = "emulated"
+plant = "ThreeLinkArm"
+frame_rate = 60.0
+natnet_version = [3, 0]
+[loop]
+duration = 1.0
+max_age = 3.0
+max_consecutive_misses = 10
+[collect]
+output = "{(tmp_path / 'e.sqlite').as_posix()}"
+ramp_time = 0.5
+""")
+    assert main(["collect", str(cfg), "--no-progress"]) == 0
+    r = read_recording(tmp_path / "e.sqlite")
+    assert r["seq"].size >= 15 and r["y"].shape[1] == 3               # NatNet carries 3 position components
+    assert np.isfinite(r["y"]).all() and (r["frame"] > 0).all()
+
+
+def test_bad_configurations_are_named(tmp_path):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text('[rig]\nkind = "sim"\nplant = "NoSuchArm"\n')
+    with pytest.raises(ValueError, match="rig.plant"):
+        main(["collect", str(cfg)])
+    cfg.write_text('[rig]\nkind = "sim"\nplant = "ThreeLinkArm"\n[loop]\nfrobnicate = 1\n')
+    with pytest.raises(ValueError, match="unknown keys"):
+        main(["collect", str(cfg), "--output", str(tmp_path / "x.sqlite")])
+    cfg.write_text('[rig]\nkind = "hardware"\n')
+    with pytest.raises(ValueError, match="rig.port"):
+        main(["collect", str(cfg)])
