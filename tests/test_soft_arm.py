@@ -2,9 +2,10 @@
 import numpy as np
 import pytest
 
-from softkoop.systems.soft_arm import (InputOutOfBoundsError, NonFiniteInputError, SoftArm,
-                                       SoftArmParams)
-from softkoop.systems.soft_arm.repeatability import period_scatter, sinusoid_inputs
+from softkoop.systems.soft_arm import (InputOutOfBoundsError, NonFiniteInputError,
+                                       SimulationUnstableError, SoftArm, SoftArmParams)
+from softkoop.systems.soft_arm.repeatability import (mean_period_distance, period_scatter,
+                                                     sinusoid_inputs)
 from softkoop.trajectory import Trajectory
 
 QUIET = dict(noise_std=0.0, velocity_noise_std=0.0, disturbance_std=0.0)
@@ -188,3 +189,31 @@ def test_laser_repeatability_matches_fig_4_4():
     assert np.ptp(tr.y, axis=0).min() > 0.15                    # the dot draws a circle of ~20 cm
     quiet_tr = quiet("laser").simulate(sinusoid_inputs(T, arm.Ts, 4), seed=0)
     assert period_scatter(quiet_tr.t, quiet_tr.y, T) < 1e-4     # no noise, no scatter
+
+
+def test_manipulator_repeatability_matches_ch_5_3_1():
+    """Ch. 5.3.1: under 10 s sinusoids the end effector strays 9.45 mm from its mean period on average."""
+    arm = SoftArm("manipulator")
+    u3 = sinusoid_inputs(10.0, arm.Ts, 7)
+    tr = arm.simulate(np.hstack([u3, u3, u3]), seed=0)
+    assert 0.006 < mean_period_distance(tr.t, tr.y[:, 6:], 10.0) < 0.014
+
+
+def test_period_statistics_on_a_known_signal():
+    t = np.arange(0, 40.0, 0.01)
+    rng = np.random.default_rng(0)
+    y = np.column_stack([np.sin(2 * np.pi * t / 4.0), np.cos(2 * np.pi * t / 4.0)])
+    noisy = y + 0.01 * rng.standard_normal(y.shape)
+    assert period_scatter(t, y, 4.0) < 1e-3
+    assert period_scatter(t, noisy, 4.0, n_phase=50) == pytest.approx(0.01, rel=0.1)
+    assert mean_period_distance(t, noisy, 4.0, n_phase=50) == pytest.approx(0.01 * np.sqrt(np.pi / 2), rel=0.1)
+    with pytest.raises(ValueError, match="complete periods"):
+        period_scatter(t[:500], y[:500], 4.0)
+
+
+def test_diverging_integration_raises_instead_of_resetting():
+    arm = SoftArm.tip6(bend_stiffness=50.0, bend_damping=1e-4, **QUIET)
+    arm.reset()
+    with pytest.raises(SimulationUnstableError, match="timestep"):
+        for _ in range(20):
+            arm.step([10.0, 0, 0])

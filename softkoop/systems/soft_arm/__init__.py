@@ -4,6 +4,7 @@
 parameters in the frozen dataclass :class:`SoftArmParams`; the MJCF builder in :mod:`.mjcf`.
 """
 from .params import PRESETS, SoftArmParams
-from .plant import InputOutOfBoundsError, NonFiniteInputError, SoftArm
+from .plant import InputOutOfBoundsError, NonFiniteInputError, SimulationUnstableError, SoftArm
 
-__all__ = ["SoftArm", "SoftArmParams", "PRESETS", "InputOutOfBoundsError", "NonFiniteInputError"]
+__all__ = ["SoftArm", "SoftArmParams", "PRESETS", "InputOutOfBoundsError", "NonFiniteInputError",
+           "SimulationUnstableError"]

@@ -18,7 +18,7 @@ from ...trajectory import Trajectory
 from .mjcf import compile_model, set_tip_mass
 from .params import PRESETS, SoftArmParams
 
-__all__ = ["SoftArm", "InputOutOfBoundsError", "NonFiniteInputError"]
+__all__ = ["SoftArm", "InputOutOfBoundsError", "NonFiniteInputError", "SimulationUnstableError"]
 
 _log = logging.getLogger(__name__)
 _BOUND_TOL = 1e-9
@@ -31,6 +31,10 @@ class InputOutOfBoundsError(ValueError):
 
 class NonFiniteInputError(ValueError):
     """A NaN or infinite command voltage."""
+
+
+class SimulationUnstableError(RuntimeError):
+    """MuJoCo's integration diverged (too large a time step for the chosen stiffness)."""
 
 
 class SoftArm:
@@ -85,6 +89,7 @@ class SoftArm:
         self.model = compile_model(params)
         self.model.opt.timestep = params.Ts / self._n_sub
         self.data = mujoco.MjData(self.model)
+        self._badqacc = int(mujoco.mjtWarning.mjWARN_BADQACC)
         # pressure line -> actuators it drives
         nu = self.model.nu
         self._line_of_act = (np.arange(nu) % 3) if params.antagonistic else np.arange(nu)
@@ -201,6 +206,7 @@ class SoftArm:
         # MuJoCo's ctrlrange keeps the physical pressure command in [0, 10] V
         self.data.ctrl[:] = (u + self._dist)[self._line_of_act]
         self._mj.mj_step(self.model, self.data, nstep=self._n_sub)
+        self._check_stable()
         self.t += self.Ts
         self._y_true = self._true_output()
         return self._measure(self._y_true)
@@ -287,6 +293,12 @@ class SoftArm:
                 f"use SoftArm.clip to saturate explicitly)")
         return u       # round-off within _BOUND_TOL is removed by MuJoCo's ctrlrange
 
+    def _check_stable(self) -> None:
+        if self.data.warning[self._badqacc].number:
+            raise SimulationUnstableError(
+                f"the MuJoCo integration diverged near t={self.t:.3f} s; lower params.timestep "
+                f"(now {self.model.opt.timestep:.4g} s) or raise the damping")
+
     def _apply_payload(self, payload: float) -> None:
         self._payload = payload
         set_tip_mass(self.model, self._tip_body, self.params.tip_mass + payload)
@@ -299,6 +311,7 @@ class SoftArm:
             mj.mj_resetData(m, d)
             d.ctrl[:] = 0.0
             mj.mj_step(m, d, nstep=int(round(_SETTLE_TIME / m.opt.timestep)))
+            self._check_stable()
             self._settled[key] = (d.qpos.copy(), d.qvel.copy() * 0.0, d.act.copy() * 0.0)
             _log.debug("settled soft arm at payload %.3f kg", self._payload)
         qpos, qvel, act = self._settled[key]

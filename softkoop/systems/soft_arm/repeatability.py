@@ -1,7 +1,9 @@
 """Period-to-period repeatability of a plant under periodic inputs (thesis Ch. 4.3.2, Fig. 4.4).
 
 The thesis drove the laser arm with the phase-shifted sinusoids (4.13) and measured how far each
-period's laser-dot trajectory strays from the mean period: a standard deviation of 0.215 cm.
+period's laser-dot trajectory strays from the mean period: a standard deviation of 0.215 cm
+(Ch. 4.3.2). For the manipulator (Ch. 5.3.1), 10 s sinusoids over 60 periods put the end effector
+9.45 mm from its mean trajectory on average (standard deviation 7.3 mm).
 """
 from __future__ import annotations
 
@@ -9,7 +11,7 @@ import numpy as np
 
 from ..._validation import as_array, check_int, check_positive
 
-__all__ = ["sinusoid_inputs", "period_scatter"]
+__all__ = ["sinusoid_inputs", "period_deviations", "period_scatter", "mean_period_distance"]
 
 
 def sinusoid_inputs(period: float, Ts: float, n_periods: int, *, amplitude: float = 6.0,
@@ -42,12 +44,11 @@ def sinusoid_inputs(period: float, Ts: float, n_periods: int, *, amplitude: floa
     return np.clip(amplitude * np.sin(phase) + offset, lo, hi)
 
 
-def period_scatter(t, y, period: float, *, skip: int = 1, n_phase: int = 100) -> float:
-    """Standard deviation of periodic trajectories about their mean period.
+def period_deviations(t, y, period: float, *, skip: int = 1, n_phase: int = 100) -> np.ndarray:
+    """Deviations of each period of a periodic response from the mean period.
 
     Each complete period (after the first ``skip``) is interpolated onto ``n_phase`` common phase
-    points; the deviations ``y_p(phase) - mean_p y_p(phase)`` of all periods, phases and output
-    coordinates are pooled into one standard deviation (per coordinate, in the output's unit).
+    points and the mean over periods is subtracted.
 
     Parameters
     ----------
@@ -64,8 +65,8 @@ def period_scatter(t, y, period: float, *, skip: int = 1, n_phase: int = 100) ->
 
     Returns
     -------
-    float
-        Pooled standard deviation (same unit as ``y``).
+    ndarray, shape (P, n_phase, n)
+        ``y_p(phase) - mean_p y_p(phase)`` for the ``P >= 2`` complete periods.
     """
     t = as_array("t", t, (None,))
     y = as_array("y", y, (t.shape[0], None))
@@ -79,6 +80,26 @@ def period_scatter(t, y, period: float, *, skip: int = 1, n_phase: int = 100) ->
     phase = np.arange(n_phase) * period / n_phase
     runs = np.stack([
         np.column_stack([np.interp(t[0] + (skip + p) * period + phase, t, y[:, j]) for j in range(y.shape[1])])
-        for p in range(n_full)])                                   # (periods, phases, n)
-    dev = runs - runs.mean(axis=0, keepdims=True)
+        for p in range(n_full)])
+    return runs - runs.mean(axis=0, keepdims=True)
+
+
+def period_scatter(t, y, period: float, *, skip: int = 1, n_phase: int = 100) -> float:
+    """Pooled standard deviation of periodic trajectories about their mean period (Fig. 4.4).
+
+    The deviations of :func:`period_deviations` over all periods, phases and output coordinates are
+    pooled into one standard deviation per coordinate (with P - 1 degrees of freedom per point), in
+    the output's unit. Arguments as for :func:`period_deviations`.
+    """
+    dev = period_deviations(t, y, period, skip=skip, n_phase=n_phase)
     return float(np.sqrt(np.sum(dev ** 2) / (dev.size - dev[0].size)))
+
+
+def mean_period_distance(t, y, period: float, *, skip: int = 1, n_phase: int = 100) -> float:
+    """Mean Euclidean distance of periodic trajectories from their mean period (thesis Ch. 5.3.1).
+
+    Arguments as for :func:`period_deviations`; ``y`` holds one point's coordinates, e.g. the
+    end effector's (T, 3) position.
+    """
+    dev = period_deviations(t, y, period, skip=skip, n_phase=n_phase)
+    return float(np.mean(np.linalg.norm(dev, axis=2)))
