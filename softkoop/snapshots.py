@@ -18,7 +18,7 @@ from ._validation import as_matrix, check_int, check_positive
 from .trajectory import Trajectory, as_trajectories
 
 __all__ = ["SnapshotPairs", "snapshot_pairs", "delay_states", "embed", "shift_state", "state_dim",
-           "state_names", "moving_average", "split_trajectory"]
+           "state_names", "moving_average", "split_trajectory", "add_measurement_noise"]
 
 log = logging.getLogger(__name__)
 
@@ -165,3 +165,17 @@ def split_trajectory(traj: Trajectory, lengths: Sequence[float]) -> list[Traject
         out.append(traj.slice(start, start + k))
         start += k
     return out
+
+
+def add_measurement_noise(data: Trajectory | Sequence[Trajectory], std: float | Sequence[float],
+                          seed: "int | np.random.Generator | None" = None) -> list[Trajectory]:
+    """Copies of the trajectories with zero-mean Gaussian noise of standard deviation ``std`` on y.
+
+    ``std`` is in output units (a scalar or one value per output); ``seed`` fixes the draw.
+    """
+    trajs = as_trajectories("data", data)
+    std = np.broadcast_to(np.asarray(std, dtype=float), (trajs[0].n_outputs,))
+    if np.any(std < 0) or not np.all(np.isfinite(std)):
+        raise ValueError(f"std: expected finite values >= 0, received {std.tolist()}")
+    rng = np.random.default_rng(seed)
+    return [Trajectory(tr.t, tr.y + rng.normal(size=tr.y.shape) * std, tr.u, tr.w, dict(tr.meta)) for tr in trajs]

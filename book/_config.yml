@@ -1,0 +1,49 @@
+# Jupyter Book 1 configuration. Notebooks are executed by book/build.py (papermill) before the build,
+# so the book itself never executes code; every asset is served locally (no CDN).
+title: "softkoop: Koopman modeling and control of soft robots"
+author: The softkoop developers
+copyright: "2026"
+logo: ""
+only_build_toc_files: true
+
+execute:
+  execute_notebooks: "off"
+
+html:
+  use_repository_button: false
+  use_issues_button: false
+  use_edit_page_button: false
+  use_download_button: false
+  home_page_in_navbar: true
+  extra_footer: "MIT licensed. Numbers on every page were measured by executing the notebooks (<code>make book</code>)."
+
+launch_buttons:
+  notebook_interface: classic
+  binderhub_url: ""
+  thebe: false
+
+parse:
+  myst_enable_extensions:
+    - dollarmath
+    - amsmath
+    - colon_fence
+    - deflist
+
+sphinx:
+  extra_extensions:
+    - sphinx.ext.autodoc
+    - sphinx.ext.napoleon
+  config:
+    html_static_path: ["_widgets"]
+    # served from _static/ of the built site; every chapter page sits at the book's top level
+    nb_ipywidgets_js:
+      "_static/require.js": {}
+      "_static/embed-amd.js": {}
+    mathjax_path: "tex-svg-full.js"
+    autodoc_member_order: bysource
+    autodoc_typehints: none
+    napoleon_numpy_docstring: true
+    napoleon_google_docstring: false
+    napoleon_use_rtype: false
+    suppress_warnings: ["mystnb.unknown_mime_type"]
+    nb_merge_streams: true

@@ -1,0 +1,14 @@
+# Table of contents: chapter pages are the executed notebooks that book/build.py writes here.
+format: jb-book
+root: intro
+parts:
+  - caption: Physics-based modeling
+    chapters:
+      - file: ch2_statics
+  - caption: Data-driven modeling
+    chapters:
+      - file: ch3_2_three_link
+  - caption: Reference
+    chapters:
+      - file: scorecard
+      - file: api

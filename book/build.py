@@ -1,0 +1,78 @@
+"""The main job: execute every chapter notebook in full mode, gather the scorecard, build the HTML book.
+
+Usage: ``python book/build.py [--fast] [--only NAME ...] [--no-execute]``
+
+* Every notebook in ``notebooks/`` must be listed in ``book/_toc.yml`` (and vice versa); each is executed
+  by papermill with ``FAST`` and ``RESULTS_DIR`` injected after its ``parameters`` cell and written next to
+  this file, where Jupyter Book renders it (Jupyter Book itself executes nothing).
+* ``results/*.json`` become ``book/scorecard.md``.
+* ``jupyter-book build book -W`` turns every Sphinx warning into an error; all assets are local.
+"""
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import papermill as pm
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+BOOK = ROOT / "book"
+NOTEBOOKS = ROOT / "notebooks"
+RESULTS = ROOT / "results"
+
+
+def toc_files() -> list[str]:
+    toc = yaml.safe_load((BOOK / "_toc.yml").read_text())
+    return [c["file"] for part in toc.get("parts", []) for c in part.get("chapters", [])]
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--fast", action="store_true", help="execute notebooks in their fast mode (a quick look)")
+    ap.add_argument("--only", nargs="*", default=None, help="execute only these notebooks (others keep their "
+                    "previous executed copy)")
+    ap.add_argument("--no-execute", action="store_true", help="reuse executed copies; only rebuild the HTML")
+    args = ap.parse_args()
+
+    listed = toc_files()
+    present = sorted(p.stem for p in NOTEBOOKS.glob("*.ipynb"))
+    missing = [n for n in present if n not in listed]
+    if missing:
+        print(f"build: notebooks not in book/_toc.yml: {missing}", file=sys.stderr)
+        return 2
+    results_dir = (BOOK / "_build" / "fast-results") if args.fast else RESULTS
+    if not args.no_execute:
+        for name in present:
+            if args.only is not None and name not in args.only:
+                continue
+            t0 = time.perf_counter()
+            print(f"[book] executing {name} ({'fast' if args.fast else 'full'} mode) ...", flush=True)
+            pm.execute_notebook(
+                str(NOTEBOOKS / f"{name}.ipynb"), str(BOOK / f"{name}.ipynb"),
+                parameters={"FAST": bool(args.fast), "RESULTS_DIR": str(results_dir)},
+                cwd=str(NOTEBOOKS), kernel_name="python3", progress_bar=False,
+            )
+            print(f"[book] {name}: {time.perf_counter() - t0:.1f} s", flush=True)
+    for name in present:
+        if not (BOOK / f"{name}.ipynb").exists():
+            print(f"build: {name} has no executed copy; run without --no-execute", file=sys.stderr)
+            return 2
+
+    sys.path.insert(0, str(ROOT))
+    from softkoop.results import scorecard_markdown
+
+    (BOOK / "scorecard.md").write_text(scorecard_markdown(sorted(results_dir.glob("*.json"))))
+    cmd = [str(Path(sys.executable).parent / "jupyter-book"), "build", str(BOOK), "-W", "--keep-going"]
+    print("[book]", " ".join(cmd), flush=True)
+    rc = subprocess.call(cmd)
+    if rc == 0:
+        print(f"[book] done: {BOOK / '_build' / 'html' / 'index.html'}")
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())
