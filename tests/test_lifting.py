@@ -1,0 +1,227 @@
+"""Tests of softkoop.lifting: monomial bases (3.26, 3.63, Table 3.1 counts), Jacobians, CasADi
+evaluation, serialization and the truncated-SVD reduction (3.56-3.58)."""
+import json
+from math import comb
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from softkoop.lifting import Monomials, ReducedLift, lift_from_dict, n_monomials, svd_reduce
+
+
+def _samples(k, n, seed=0):
+    return np.random.default_rng(seed).uniform(-1.5, 1.5, (k, n))
+
+
+def _direct_products(X, exponents):
+    """x^e evaluated by brute force: prod_i x_i^(e_i) for every exponent row."""
+    return np.prod(X[:, None, :] ** exponents[None, :, :], axis=2)
+
+
+def _central_difference(f, x, h=1e-6):
+    cols = []
+    for v in range(x.size):
+        e = np.zeros_like(x)
+        e[v] = h
+        cols.append((f(x + e) - f(x - e)) / (2 * h))
+    return np.stack(cols, axis=-1)
+
+
+# -- counts (Table 3.1) -------------------------------------------------------------------------
+@pytest.mark.parametrize("n_vars, degree", [(6, 1), (6, 3), (6, 6), (9, 4), (2, 5), (1, 3)])
+def test_n_features_equals_binomial_count(n_vars, degree):
+    # (n + rho)! / (n! rho!) monomials of total degree <= rho, constant included (3.63)
+    assert n_monomials(n_vars, degree) == comb(n_vars + degree, degree)
+    assert Monomials(degree, n_vars).n_features == comb(n_vars + degree, degree)
+    assert Monomials(degree, n_vars, constant=False).n_features == comb(n_vars + degree, degree) - 1
+
+
+@pytest.mark.parametrize("rho, expected", [(1, 10), (2, 31), (3, 87), (4, 213), (5, 465), (6, 927)])
+def test_table_3_1_linear_counts_from_the_basis(rho, expected):
+    # Table 3.1, linear column: dim psi = N + m with N monomials of the n = 6 outputs and m = 3 inputs
+    assert Monomials(rho, 6).n_features + 3 == expected
+    assert n_monomials(6, rho) + 3 == expected
+
+
+@pytest.mark.parametrize("rho, expected", [(1, 10), (2, 55), (3, 220), (4, 715)])
+def test_table_3_1_nonlinear_counts_from_the_basis(rho, expected):
+    # Table 3.1, nonlinear column: monomials over the 9 variables (y, u)
+    assert Monomials(rho, 9).n_features == expected == n_monomials(9, rho)
+
+
+@pytest.mark.parametrize("rho, expected", [(1, 28), (2, 112), (3, 336)])
+def test_table_3_1_bilinear_counts_from_the_basis(rho, expected):
+    # Table 3.1, bilinear column: N (m + 1) with N monomials of the 6 outputs
+    assert Monomials(rho, 6).n_features * (3 + 1) == expected
+
+
+# -- values and ordering -------------------------------------------------------------------------
+def test_exponent_table_is_complete_ordered_and_unique():
+    lift = Monomials(4, 3)
+    E = lift.exponents
+    assert E.shape == (comb(7, 4), 3)
+    assert np.array_equal(E[:3], np.eye(3, dtype=int))          # identity first (3.26)
+    assert np.array_equal(E[3], [0, 0, 0])                        # then the constant
+    assert len({tuple(e) for e in E}) == E.shape[0]               # no repeats
+    degrees = E.sum(axis=1)
+    assert np.all(np.diff(degrees[4:]) >= 0)                      # graded order after the constant
+    assert degrees.max() == 4 and np.all(E >= 0)
+
+
+@pytest.mark.parametrize("constant", [True, False])
+def test_values_equal_direct_products_of_powers(constant):
+    X = _samples(50, 4)
+    lift = Monomials(3, 4, constant=constant)
+    Z = lift(X)
+    assert Z.shape == (50, lift.n_features)
+    np.testing.assert_allclose(Z, _direct_products(X, lift.exponents), rtol=1e-13, atol=1e-13)
+    np.testing.assert_array_equal(Z[:, :4], X)                   # C = [I 0] reads x back (3.27)
+
+
+def test_single_sample_in_single_sample_out():
+    X = _samples(3, 2)
+    lift = Monomials(2, 2)
+    np.testing.assert_allclose(lift(X[1]), lift(X)[1], rtol=0, atol=0)
+    assert lift(X[1]).shape == (lift.n_features,)
+
+
+def test_center_scale_normalizes_higher_degrees_and_keeps_identity_raw():
+    X = _samples(40, 3, seed=1)
+    center, scale = np.array([0.5, -1.0, 2.0]), np.array([2.0, 0.5, 3.0])
+    lift = Monomials(3, 3, center=center, scale=scale)
+    Z = lift(X)
+    Xn = (X - center) / scale
+    expected = _direct_products(Xn, lift.exponents)
+    np.testing.assert_array_equal(Z[:, :3], X)
+    np.testing.assert_allclose(Z[:, 3:], expected[:, 3:], rtol=1e-12, atol=1e-12)
+
+
+def test_feature_names():
+    lift = Monomials(3, 2, names=["a", "b"])
+    assert lift.feature_names == ["a", "b", "1", "a^2", "a*b", "b^2", "a^3", "a^2*b", "a*b^2", "b^3"]
+    assert Monomials(2, 2, constant=False).feature_names == ["x1", "x2", "x1^2", "x1*x2", "x2^2"]
+
+
+# -- Jacobian -----------------------------------------------------------------------------------
+@pytest.mark.parametrize("kwargs", [{}, {"constant": False},
+                                    {"center": [0.3, -0.2, 0.1], "scale": [1.5, 0.7, 2.0]}])
+def test_jacobian_equals_central_differences(kwargs):
+    lift = Monomials(4, 3, **kwargs)
+    X = _samples(5, 3, seed=2)
+    J = lift.jacobian(X)
+    assert J.shape == (5, lift.n_features, 3)
+    for k in range(5):
+        fd = _central_difference(lift, X[k])
+        np.testing.assert_allclose(J[k], fd, rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(lift.jacobian(X[k]), J[k], rtol=0, atol=0)
+
+
+# -- CasADi ------------------------------------------------------------------------------------
+@pytest.mark.parametrize("kwargs", [{}, {"constant": False}, {"center": [0.3, -0.2], "scale": [1.5, 0.7]}])
+def test_symbolic_equals_numeric(kwargs):
+    lift = Monomials(3, 2, **kwargs)
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("g", [x], [lift.symbolic(x)])
+    X = _samples(6, 2, seed=3)
+    for row in X:
+        np.testing.assert_allclose(np.array(f(row)).ravel(), lift(row), rtol=1e-13, atol=1e-13)
+
+
+# -- construction, binding and serialization -----------------------------------------------------
+def test_bind_fills_n_vars_and_checks_it():
+    lift = Monomials(2)
+    with pytest.raises(RuntimeError, match="n_vars is not set"):
+        lift.n_features
+    bound = lift.bind(3, names=["p", "q", "r"])
+    assert bound.n_features == 10 and bound.feature_names[:3] == ["p", "q", "r"]
+    with pytest.raises(ValueError, match="n_vars: this lift was built for 3 variables, received 4"):
+        bound.bind(4)
+
+
+def test_constructor_errors_name_the_argument():
+    with pytest.raises(ValueError, match="degree: expected an integer >= 1, received 0"):
+        Monomials(0, 2)
+    with pytest.raises(ValueError, match="names: expected 2 names, received 3"):
+        Monomials(2, 2, names=["a", "b", "c"])
+    with pytest.raises(ValueError, match="scale: expected positive entries"):
+        Monomials(2, 2, scale=[1.0, 0.0])
+    with pytest.raises(ValueError, match="center/scale: expected n_vars"):
+        Monomials(2, center=[0.0, 0.0])
+    with pytest.raises(ValueError, match=r"X: expected shape \(\?, 3\), received \(4, 2\)"):
+        Monomials(2, 3)(np.zeros((4, 2)))
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"names": ["a", "b", "c"], "constant": False},
+                                    {"center": [1.0, 2.0, 3.0], "scale": [0.5, 0.25, 4.0]}])
+def test_to_dict_round_trip(kwargs):
+    lift = Monomials(3, 3, **kwargs)
+    d = json.loads(json.dumps(lift.to_dict()))                    # JSON-able, no pickle
+    back = lift_from_dict(d)
+    X = _samples(20, 3, seed=4)
+    np.testing.assert_array_equal(back(X), lift(X))
+    np.testing.assert_array_equal(back.jacobian(X), lift.jacobian(X))
+    assert back.feature_names == lift.feature_names
+
+
+def test_lift_from_dict_rejects_unknown_type():
+    with pytest.raises(ValueError, match="d\\['type'\\]: expected 'Monomials' or 'ReducedLift'"):
+        lift_from_dict({"type": "Fourier"})
+
+
+# -- SVD reduction (3.56-3.58) ------------------------------------------------------------------
+def _reduction_data():
+    X = _samples(300, 3, seed=5)
+    return Monomials(3, 3), X
+
+
+def test_svd_reduce_by_rank_spans_the_leading_right_singular_vectors():
+    base, X = _reduction_data()
+    red = svd_reduce(base, X, rank=5)
+    assert isinstance(red, ReducedLift)
+    assert red.n_features == 3 + 5 and red.n_keep == 3
+    Ups = base(X)[:, 3:]                                          # Upsilon (3.56) beyond the identity
+    _, s, Vt = np.linalg.svd(Ups, full_matrices=False)           # (3.57)
+    # same subspace as the first 5 right singular vectors: projector equality
+    P_red = red.V @ red.V.T
+    P_svd = Vt[:5].T @ Vt[:5]
+    np.testing.assert_allclose(P_red, P_svd, atol=1e-8)
+    H = red(X)
+    np.testing.assert_array_equal(H[:, :3], X)                   # identity kept: C = [I 0]
+    np.testing.assert_allclose(H[:, 3:], Ups @ red.V, rtol=1e-12, atol=1e-12)   # h_i = sum v_j g_j (3.58)
+
+
+def test_svd_reduce_by_threshold_counts_singular_values():
+    base, X = _reduction_data()
+    s = np.linalg.svd(base(X)[:, 3:], compute_uv=False)
+    for thr in (0.5, 0.1, 0.01):
+        red = svd_reduce(base, X, threshold=thr)
+        assert red.n_features == 3 + int(np.sum(s > thr * s[0]))
+    assert svd_reduce(base, X, threshold=0.01).n_features > svd_reduce(base, X, threshold=0.5).n_features
+
+
+def test_svd_reduce_argument_errors():
+    base, X = _reduction_data()
+    with pytest.raises(ValueError, match="rank/threshold: expected exactly one"):
+        svd_reduce(base, X)
+    with pytest.raises(ValueError, match="rank/threshold: expected exactly one"):
+        svd_reduce(base, X, rank=2, threshold=0.1)
+    with pytest.raises(ValueError, match="rank: expected at most 17"):
+        svd_reduce(base, X, rank=18)
+    with pytest.raises(ValueError, match=r"threshold: expected a relative singular value in \(0, 1\)"):
+        svd_reduce(base, X, threshold=1.5)
+
+
+def test_reduced_lift_jacobian_symbolic_and_round_trip():
+    base, X = _reduction_data()
+    red = svd_reduce(base, X, rank=4)
+    J = red.jacobian(X[:3])
+    assert J.shape == (3, 7, 3)
+    for k in range(3):
+        np.testing.assert_allclose(J[k], _central_difference(red, X[k]), rtol=1e-6, atol=1e-6)
+    x = ca.SX.sym("x", 3)
+    f = ca.Function("h", [x], [red.symbolic(x)])
+    np.testing.assert_allclose(np.array(f(X[7])).ravel(), red(X[7]), rtol=1e-12, atol=1e-12)
+    back = lift_from_dict(json.loads(json.dumps(red.to_dict())))
+    np.testing.assert_allclose(back(X), red(X), rtol=0, atol=0)
+    assert back.feature_names == ["x1", "x2", "x3", "h1", "h2", "h3", "h4"]

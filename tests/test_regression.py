@@ -1,0 +1,131 @@
+"""Tests of softkoop.regression: chunked normal equations (3.17), minimum-norm solutions (3.13),
+LASSO (3.48) and the removal of duplicate lifted columns."""
+import numpy as np
+import pytest
+from sklearn.linear_model import Lasso
+
+from softkoop.regression import GramAccumulator, accumulate, duplicate_columns, lasso_gram, solve_normal
+
+
+def _problem(K=200, p=6, t=3, seed=0, noise=0.1):
+    rng = np.random.default_rng(seed)
+    Phi = rng.normal(size=(K, p)) * rng.uniform(0.1, 10.0, p)    # columns of very different scale
+    W = rng.normal(size=(p, t))
+    W[rng.random((p, t)) < 0.4] = 0.0
+    Y = Phi @ W + noise * rng.normal(size=(K, t))
+    return Phi, Y
+
+
+def _chunks(Phi, Y, size):
+    return ((Phi[s:s + size], Y[s:s + size]) for s in range(0, Phi.shape[0], size))
+
+
+# -- accumulation ----------------------------------------------------------------------------
+def test_accumulated_gram_equals_full_products():
+    Phi, Y = _problem()
+    acc = accumulate(_chunks(Phi, Y, 7), Phi.shape[1], Y.shape[1])
+    assert acc.count == Phi.shape[0]
+    np.testing.assert_allclose(acc.G, Phi.T @ Phi, rtol=1e-12)
+    np.testing.assert_allclose(acc.R, Phi.T @ Y, rtol=1e-12, atol=1e-9)
+
+
+def test_chunk_size_does_not_change_the_solution():
+    Phi, Y = _problem(K=301)
+    K7, _ = solve_normal(accumulate(_chunks(Phi, Y, 7), 6, 3))
+    Kall, _ = solve_normal(accumulate(_chunks(Phi, Y, 10**6), 6, 3))
+    np.testing.assert_allclose(K7, Kall, rtol=1e-10, atol=1e-10)
+
+
+def test_scaled_gram_has_unit_rms_columns():
+    Phi, Y = _problem()
+    acc = accumulate([(Phi, Y)], 6, 3)
+    Gs, Rs, scale = acc.scaled()
+    np.testing.assert_allclose(np.diag(Gs) / acc.count, 1.0, rtol=1e-12)
+    np.testing.assert_allclose(Gs, np.diag(scale) @ acc.G @ np.diag(scale), rtol=1e-12)
+    np.testing.assert_allclose(Rs, np.diag(scale) @ acc.R, rtol=1e-12)
+
+
+def test_accumulator_rejects_bad_chunks():
+    acc = GramAccumulator(2, 1)
+    with pytest.raises(ValueError, match="Y: expected 5 rows like Phi, received 4"):
+        acc.add(np.ones((5, 2)), np.ones((4, 1)))
+    bad = np.ones((3, 2))
+    bad[1, 0] = np.nan
+    with pytest.raises(ValueError, match="Phi/Y: expected finite lifted data"):
+        acc.add(bad, np.ones((3, 1)))
+    with pytest.raises(ValueError, match="acc: expected accumulated snapshots, received none"):
+        solve_normal(acc)
+
+
+# -- least squares (3.17) and minimum norm (3.13) -----------------------------------------------
+def test_least_squares_equals_lstsq():
+    Phi, Y = _problem()
+    K, dropped = solve_normal(accumulate([(Phi, Y)], 6, 3))
+    assert not dropped.any()
+    np.testing.assert_allclose(K, np.linalg.lstsq(Phi, Y, rcond=None)[0], rtol=1e-9, atol=1e-10)
+
+
+def test_rank_deficient_gram_gives_the_least_squares_fit():
+    Phi, Y = _problem()
+    Phi = np.hstack([Phi, Phi[:, :1] + 2.0 * Phi[:, 1:2]])        # a dependent (not duplicate) column
+    K, dropped = solve_normal(accumulate([(Phi, Y)], 7, 3))
+    assert not dropped.any() and np.all(np.isfinite(K))
+    # the fitted values of every least-squares solution agree with the pseudo-inverse's (3.13)
+    np.testing.assert_allclose(Phi @ K, Phi @ np.linalg.pinv(Phi) @ Y, rtol=1e-8, atol=1e-8)
+
+
+# -- duplicate columns --------------------------------------------------------------------------
+def test_duplicate_columns_on_a_hand_made_gram():
+    a = np.array([1.0, 2.0, -1.0, 0.5])
+    b = np.array([0.0, 1.0, 3.0, -2.0])
+    Phi = np.column_stack([a, b, a, np.zeros(4), 2 * a, b, a + 1e-3])
+    drop = duplicate_columns(Phi.T @ Phi)
+    # the later copies of a and b, and the zero column; a scaled copy (2a) or a perturbed one is kept
+    np.testing.assert_array_equal(drop, [False, False, True, True, False, True, False])
+
+
+def test_solve_normal_drops_duplicates_and_zeroes_their_coefficients():
+    Phi, Y = _problem()
+    Phi_dup = np.hstack([Phi, Phi[:, [2, 4]]])
+    K, dropped = solve_normal(accumulate([(Phi_dup, Y)], 8, 3))
+    np.testing.assert_array_equal(dropped, [False] * 6 + [True, True])
+    np.testing.assert_array_equal(K[6:], 0.0)
+    np.testing.assert_allclose(K[:6], np.linalg.lstsq(Phi, Y, rcond=None)[0], rtol=1e-9, atol=1e-10)
+
+
+# -- LASSO (3.48) -------------------------------------------------------------------------------
+def test_lasso_at_zero_is_least_squares():
+    Phi, Y = _problem()
+    K = lasso_gram(Phi.T @ Phi, Phi.T @ Y, 0.0)
+    np.testing.assert_allclose(K, np.linalg.lstsq(Phi, Y, rcond=None)[0], rtol=1e-9, atol=1e-10)
+    acc = accumulate([(Phi, Y)], 6, 3)
+    np.testing.assert_allclose(solve_normal(acc, lam=0.0)[0], K, rtol=1e-9, atol=1e-10)
+
+
+@pytest.mark.parametrize("lam", [1.0, 50.0, 500.0])
+def test_lasso_matches_sklearn_on_the_raw_data(lam):
+    # (3.48): ||Phi K - Y||^2 + lam ||K||_1, i.e. sklearn's (1/(2K))||.||^2 + alpha|.|_1 with alpha = lam/(2K)
+    Phi, Y = _problem(K=150)
+    ref = Lasso(alpha=lam / (2 * Phi.shape[0]), fit_intercept=False, tol=1e-12, max_iter=100_000)
+    ref.fit(Phi, Y)
+    K = lasso_gram(Phi.T @ Phi, Phi.T @ Y, lam)
+    np.testing.assert_allclose(K, ref.coef_.T, rtol=1e-5, atol=1e-6)
+    # through the chunked solver (which solves in unscaled coordinates)
+    Kc, _ = solve_normal(accumulate(_chunks(Phi, Y, 7), 6, 3), lam=lam)
+    np.testing.assert_allclose(Kc, ref.coef_.T, rtol=1e-5, atol=1e-6)
+
+
+def test_lasso_is_sparser_as_lambda_grows():
+    Phi, Y = _problem(K=150, noise=1.0)
+    G, R = Phi.T @ Phi, Phi.T @ Y
+    zeros = [int(np.sum(lasso_gram(G, R, lam) == 0.0)) for lam in (0.0, 1.0, 1e2, 1e4, 1e5)]
+    assert zeros[0] == 0                                        # least squares: dense
+    assert zeros[1] >= 1                                        # lambda > 0: exact zeros appear
+    assert zeros == sorted(zeros) and zeros[-1] > zeros[2] > zeros[1]
+    assert zeros[-1] == G.shape[0] * R.shape[1]                 # a huge lambda zeroes everything
+
+
+def test_lasso_rejects_negative_lambda():
+    Phi, Y = _problem()
+    with pytest.raises(ValueError, match="lam: expected a finite number >= 0"):
+        lasso_gram(Phi.T @ Phi, Phi.T @ Y, -1.0)
