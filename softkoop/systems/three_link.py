@@ -24,8 +24,19 @@ gravity to point along ``(-sin w2, cos w2)``. The Lagrangian gives
 * generalized force ``ku (u - alpha) - d alphadot``: the input ``u`` is a vector of joint
   reference angles pulled towards by a proportional joint servo of gain ``ku``.
 
-So ``M(alpha) alphaddot = ku (u - alpha) - d alphadot - k alpha - S^T (h + g q sin(theta - w2))``,
-written in closed form and vectorized over any leading batch dimensions.
+So ``M(alpha) alphaddot = ku (u - alpha) - d alphadot - k alpha - S^T (h + g q sin(theta - w2))``.
+These closed-form expressions are built once per arm as a CasADi SX graph (no symbolic
+differentiation of the Lagrangian is needed; the tests check them against one).
+
+Integration
+-----------
+The joints are stiff: with the default damping the fast modes sit near ``-d / i`` ~ -1500 1/s
+while the servo acts on ``ku / d`` ~ 1 s. Each sampling interval (zero-order hold on ``u``) is
+integrated by SUNDIALS CVODES (variable-order BDF, Newton with the exact Jacobian from CasADi's
+automatic differentiation) at ``rtol = 1e-7``, ``atol = 1e-9`` by default; :meth:`ThreeLinkArm.simulate`
+runs the whole input sequence in one C-level loop (``mapaccum``). ``scipy.integrate.solve_ivp``
+(``method='Radau'``, ``'LSODA'``...) is available as an independent, about 30x slower, reference;
+``benchmarks/bench_three_link.py`` prints the speed and accuracy of each choice.
 
 Parameters
 ----------
@@ -53,6 +64,7 @@ __all__ = ["ThreeLinkParams", "ThreeLinkArm"]
 
 N_LINKS = 3
 _INPUT_MODES = ("reference", "torque")
+_SCIPY_METHODS = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
 
 
 @dataclass(frozen=True)
@@ -175,15 +187,13 @@ class ThreeLinkArm:
     w : array_like, shape (2,), default (0, 0)
         Load ``[tip mass (kg), gravity angle (rad)]``; gravity points along ``(-sin w2, cos w2)``.
     method : str, default 'cvodes'
-        ``'cvodes'``: SUNDIALS CVODES (variable-order BDF, exact Jacobian by automatic
-        differentiation) through CasADi, one call per sampling interval and a single C-level loop
-        for :meth:`simulate`. Any other value is passed as ``method`` to
-        ``scipy.integrate.solve_ivp`` (e.g. ``'Radau'``, ``'LSODA'``, ``'RK45'``); that path is
-        about 100x slower and serves as an independent reference. The default damping makes the
-        joints stiff (fast modes near -1500 1/s against a slow ``ku / d`` ~ 1 1/s), so explicit
-        methods such as ``RK45`` are slowest.
-    rtol, atol : float, default 1e-8, 1e-10
-        Relative and absolute integration tolerances per sampling interval (zero-order hold on u).
+        ``'cvodes'``: SUNDIALS CVODES through CasADi (see the module docstring). Any other value is
+        passed as ``method`` to ``scipy.integrate.solve_ivp`` (``'Radau'``, ``'LSODA'``, ``'BDF'``,
+        ``'RK45'``...), about 30x slower (explicit ``RK45`` slower still, the joints being stiff);
+        use it as an independent reference.
+    rtol, atol : float, default 1e-7, 1e-9
+        Relative and absolute tolerances for each sampling interval. At the defaults the link
+        ends of a 30 s ramp-and-hold trial stay within about 3e-6 m of a 1e-12 solution.
 
     Attributes
     ----------
@@ -199,13 +209,13 @@ class ThreeLinkArm:
     n_inputs: int = N_LINKS
 
     def __init__(self, params: ThreeLinkParams | None = None, *, w=(0.0, 0.0), method: str = "cvodes",
-                 rtol: float = 1e-8, atol: float = 1e-10) -> None:
+                 rtol: float = 1e-7, atol: float = 1e-9) -> None:
         if params is None:
             params = ThreeLinkParams()
         if not isinstance(params, ThreeLinkParams):
             raise TypeError(f"params: expected a ThreeLinkParams, received {type(params).__name__}")
-        if not isinstance(method, str):
-            raise TypeError(f"method: expected a string, received {type(method).__name__}")
+        if method != "cvodes" and method not in _SCIPY_METHODS:
+            raise ValueError(f"method: expected 'cvodes' or a solve_ivp method {_SCIPY_METHODS}, received {method!r}")
         self.params = params
         self.Ts = float(params.Ts)
         self.method = method
@@ -275,7 +285,10 @@ class ThreeLinkArm:
         """Hold ``u (3,)`` for ``Ts`` seconds from the current state; return the new ``y (6,)``."""
         u = as_vector("u", u, N_LINKS)
         if self.method == "cvodes":
-            x = np.asarray(self._step_fn(self._x, np.concatenate([u, self._w]))).ravel()
+            try:
+                x = np.asarray(self._step_fn(self._x, np.concatenate([u, self._w]))).ravel()
+            except RuntimeError as exc:
+                raise RuntimeError(f"ThreeLinkArm.step: CVODES failed from state {self._x} with u={u}") from exc
         else:
             x = self._solve_ivp(self._x, u)
         if not np.all(np.isfinite(x)):
@@ -303,7 +316,10 @@ class ThreeLinkArm:
             if roll is None:
                 roll = self._rolls[n - 1] = self._step_fn.mapaccum("roll", n - 1)
             p = np.vstack([u[:-1].T, np.tile(self._w[:, None], (1, n - 1))])
-            xs = np.asarray(roll(self._x, p))
+            try:
+                xs = np.asarray(roll(self._x, p))
+            except RuntimeError as exc:
+                raise RuntimeError("ThreeLinkArm.simulate: CVODES failed; try smaller inputs or method='Radau'") from exc
             if not np.all(np.isfinite(xs)):
                 raise RuntimeError("ThreeLinkArm.simulate: integration diverged")
             self._x = xs[:, -1].copy()
