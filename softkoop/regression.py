@@ -9,12 +9,13 @@ gets the minimum-norm (Moore-Penrose, 3.13) solution.
 from __future__ import annotations
 
 import logging
-from typing import Any, Callable, Iterable
+from typing import Iterable
 
 import numpy as np
 import scipy.linalg as sla
+from scipy.linalg import blas
 
-from ._validation import as_matrix, check_positive
+from ._validation import check_positive
 
 __all__ = ["GramAccumulator", "solve_normal", "lasso_gram", "duplicate_columns", "accumulate"]
 
@@ -33,9 +34,23 @@ class GramAccumulator:
     """
 
     def __init__(self, n_features: int, n_targets: int) -> None:
-        self.G = np.zeros((n_features, n_features))
+        self._G = np.zeros((n_features, n_features), order="F")  # upper triangle accumulated by dsyrk
         self.R = np.zeros((n_features, n_targets))
         self.count = 0
+        self._sym = True
+
+    @property
+    def G(self) -> np.ndarray:
+        """The Gram matrix ``Phi^T Phi`` (full, symmetric)."""
+        if not self._sym:
+            self._G = np.asfortranarray(np.triu(self._G) + np.triu(self._G, 1).T)
+            self._sym = True
+        return self._G
+
+    @G.setter
+    def G(self, value: np.ndarray) -> None:
+        self._G = np.asfortranarray(value, dtype=float)
+        self._sym = True
 
     def add(self, Phi: np.ndarray, Y: np.ndarray) -> None:
         """Add one chunk of rows ``Phi (k, n_features)``, ``Y (k, n_targets)``."""
@@ -44,8 +59,15 @@ class GramAccumulator:
         if not (np.all(np.isfinite(Phi)) and np.all(np.isfinite(Y))):
             raise ValueError("Phi/Y: expected finite lifted data, received NaN or inf "
                              "(check the snapshots, or lower the degree of the lift)")
-        # BLAS syrk-like products; Phi may be a transposed view (feature-major), which BLAS takes as is.
-        self.G += Phi.T @ Phi
+        if self._sym and self.count:
+            self._G = np.asfortranarray(np.triu(self._G))
+        # symmetric rank-k update (half the flops of a general product), in place, no copy of Phi:
+        # a C-ordered Phi is passed transposed (a Fortran-ordered (N, k) array), an F-ordered one as is
+        if Phi.flags.c_contiguous:
+            blas.dsyrk(1.0, Phi.T, beta=1.0, c=self._G, trans=0, overwrite_c=1)
+        else:
+            blas.dsyrk(1.0, np.asfortranarray(Phi), beta=1.0, c=self._G, trans=1, overwrite_c=1)
+        self._sym = False
         self.R += Phi.T @ Y
         self.count += Phi.shape[0]
 

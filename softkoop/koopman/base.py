@@ -35,7 +35,7 @@ class KoopmanModel:
         _REGISTRY[cls.__name__] = cls
 
     def __init__(self, lift: Any = None, n_delays: int = 0, lam: float = 0.0, normalize: bool = True,
-                 chunk_size: int = 50_000, rcond: float = 1e-13) -> None:
+                 chunk_size: int | None = None, rcond: float = 1e-13) -> None:
         self.lift = lift
         self.normalize = normalize
         self.n_delays = n_delays
@@ -56,7 +56,8 @@ class KoopmanModel:
 
     def fit_pairs(self, pairs: SnapshotPairs) -> "KoopmanModel":
         """Identify the model from prepared snapshot pairs."""
-        check_int("chunk_size", self.chunk_size, 1)
+        if self.chunk_size is not None:
+            check_int("chunk_size", self.chunk_size, 1)
         check_positive("lam", self.lam, strict=False)
         if pairs.n_delays != self.n_delays:
             raise ValueError(f"pairs: expected snapshots with n_delays={self.n_delays}, "
@@ -89,8 +90,10 @@ class KoopmanModel:
         """Chunked least squares of ``target(x_next, u, w)`` on ``regressor(x, u, w)``."""
         acc = GramAccumulator(n_feat, n_targ)
         K = len(pairs)
-        for s in range(0, K, self.chunk_size):
-            sl = slice(s, min(K, s + self.chunk_size))
+        # default: about 32 MB of lifted rows at a time, so memory does not grow with K
+        chunk = self.chunk_size or max(256, (1 << 25) // (8 * n_feat))
+        for s in range(0, K, chunk):
+            sl = slice(s, min(K, s + chunk))
             w = None if pairs.w is None else pairs.w[sl]
             acc.add(regressor(pairs.x[sl], pairs.u[sl], w), target(pairs.x_next[sl], pairs.u[sl], w))
         coef, dropped = solve_normal(acc, lam=self.lam, rcond=self.rcond)

@@ -27,7 +27,7 @@ log = logging.getLogger(__name__)
 
 class _Lifted(KoopmanModel):
     def __init__(self, lift: Any = None, n_delays: int = 0, lam: float = 0.0, projection: bool = False,
-                 normalize: bool = True, chunk_size: int = 50_000, rcond: float = 1e-13) -> None:
+                 normalize: bool = True, chunk_size: int | None = None, rcond: float = 1e-13) -> None:
         super().__init__(lift, n_delays, lam, normalize, chunk_size, rcond)
         self.projection = projection
 
@@ -104,8 +104,9 @@ class LinearKoopman(_Lifted):
     normalize : bool, default True
         Form a :class:`~softkoop.lifting.Monomials` lift's higher-degree terms from variables scaled
         to [-1, 1] over the training data (conditioning; the span is unchanged).
-    chunk_size : int
-        Snapshot pairs lifted at a time; memory is independent of the number of pairs.
+    chunk_size : int, optional
+        Snapshot pairs lifted at a time (default: about 32 MB of lifted rows); memory is independent
+        of the number of pairs.
     rcond : float
         Relative eigenvalue cut-off for a rank-deficient Gram matrix.
 

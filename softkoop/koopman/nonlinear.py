@@ -141,7 +141,7 @@ class ContinuousKoopman(_OutputInputLift):
     _array_attrs = ("K_", "G_")
 
     def __init__(self, lift: Any = None, vector_field: str = "lstsq", lam: float = 0.0,
-                 normalize: bool = True, chunk_size: int = 50_000, rcond: float = 1e-13) -> None:
+                 normalize: bool = True, chunk_size: int | None = None, rcond: float = 1e-13) -> None:
         super().__init__(lift, 0, lam, normalize, chunk_size, rcond)
         self.vector_field = vector_field
 
