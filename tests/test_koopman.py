@@ -347,6 +347,16 @@ def test_save_load_round_trip_for_all_realizations(tmp_path):
                                       model.predict_trajectory(tr.slice(0, 30)))
 
 
+def test_loaded_model_refits_with_the_same_settings(tmp_path):
+    # a loaded estimator keeps its parameters (sklearn-style): refitting it gives the same model
+    tr = _zoh_data(100)
+    model = LinearKoopman(Monomials(3, constant=False), n_delays=1).fit(tr)
+    back = load_model(model.save(tmp_path / "m.npz"))
+    back.fit(tr)
+    assert back.n_basis_ == model.n_basis_
+    np.testing.assert_allclose(back.A_, model.A_, atol=1e-12)
+
+
 def test_load_rejects_foreign_files(tmp_path):
     path = tmp_path / "foreign.npz"
     np.savez(path, meta=np.array(json.dumps({"class": "Pickle"})))
