@@ -11,9 +11,9 @@ from ._validation import as_matrix
 __all__ = ["rmse", "nrmse", "mean_euclidean_error", "normalized_error"]
 
 
-def _pair(y: Any, y_hat: Any) -> tuple[np.ndarray, np.ndarray]:
+def _pair(y: Any, y_hat: Any, name: str = "y_hat") -> tuple[np.ndarray, np.ndarray]:
     y = as_matrix("y", y)
-    y_hat = as_matrix("y_hat", y_hat, cols=y.shape[1], rows=y.shape[0], finite=False)
+    y_hat = as_matrix(name, y_hat, cols=y.shape[1], rows=y.shape[0], finite=False)
     return y, y_hat
 
 
@@ -35,10 +35,12 @@ def nrmse(y: Any, y_hat: Any) -> np.ndarray:
 
 def mean_euclidean_error(y: Any, y_ref: Any) -> float:
     """Mean Euclidean distance between rows (4.18); same units as y."""
-    y, y_ref = _pair(y, y_ref)
+    y, y_ref = _pair(y, y_ref, "y_ref")
     return float(np.mean(np.linalg.norm(y - y_ref, axis=1)))
 
 
 def normalized_error(y: Any, y_hat: Any, y_zero: Any) -> float:
     """Mean Euclidean prediction error divided by that of the zero-input response ``y_zero`` (Fig. 3.4)."""
+    _pair(y, y_hat)
+    _pair(y, y_zero, "y_zero")
     return mean_euclidean_error(y, y_hat) / mean_euclidean_error(y, y_zero)

@@ -3,8 +3,9 @@
 The regression ``min_K ||Phi K - Y||^2`` is solved from the Gram matrix ``G = Phi^T Phi`` and
 ``R = Phi^T Y`` accumulated chunk by chunk (:class:`GramAccumulator`), so memory depends on the
 number of features, not on the number of snapshots. Columns are scaled to unit RMS before the solve,
-which keeps the squared conditioning of the normal equations in check; a rank-deficient Gram matrix
-gets the minimum-norm (Moore-Penrose, 3.13) solution.
+which keeps the squared conditioning of the normal equations in check. A rank-deficient Gram matrix
+gets the minimum-norm solution *in those scaled coordinates*: its fitted values equal the Moore-Penrose
+solution's (3.13), its coefficients may differ from ``pinv(Phi) @ Y`` in directions the data cannot see.
 """
 from __future__ import annotations
 

@@ -160,6 +160,7 @@ class KoopmanModel:
         self._check_fitted()
         path = Path(path)
         meta = {"class": type(self).__name__, "config": self._config(), "lift": self.lift_.to_dict(),
+                "lift_arg": None if self.lift is None else self.lift.to_dict(),
                 "Ts": self.Ts, "n_outputs_": self.n_outputs_, "n_inputs_": self.n_inputs_,
                 "n_snapshots_": self.n_snapshots_, "n_dropped_": self.n_dropped_}
         arrays = {a: getattr(self, a) for a in self._array_attrs if getattr(self, a) is not None}
@@ -175,7 +176,8 @@ def load_model(path: str | Path) -> KoopmanModel:
     cls = _REGISTRY.get(meta["class"])
     if cls is None:
         raise ValueError(f"path: expected a saved softkoop model, received class {meta['class']!r}")
-    model = cls(**meta["config"])
+    arg = meta.get("lift_arg")
+    model = cls(lift=None if arg is None else lift_from_dict(arg), **meta["config"])
     model.lift_ = lift_from_dict(meta["lift"])
     for k in ("Ts", "n_outputs_", "n_inputs_", "n_snapshots_", "n_dropped_"):
         setattr(model, k, meta[k])

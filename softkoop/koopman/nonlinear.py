@@ -163,12 +163,19 @@ class ContinuousKoopman(_OutputInputLift):
         """``F(y, u)``, shape (n,)."""
         self._check_fitted()
         y, u = as_vector("y", y, self.n_outputs_), as_vector("u", u, self.n_inputs_)
+        return self._field(y, u)
+
+    def _field(self, y: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """``F(y, u)`` without argument checks; ``inf`` where the model has overflowed."""
         v = np.concatenate([y, u])
-        rhs = self.G_.T @ self.lift_(v)
         n = self.n_outputs_
-        if self.vector_field == "output":
-            return rhs[:n]
-        J = self.lift_.jacobian(v)[:, :n]
+        with np.errstate(over="ignore", invalid="ignore"):
+            rhs = self.G_.T @ self.lift_(v)
+            if self.vector_field == "output":
+                return rhs[:n]
+            J = self.lift_.jacobian(v)[:, :n]
+        if not (np.all(np.isfinite(rhs)) and np.all(np.isfinite(J))):
+            return np.full(n, np.inf)
         return np.linalg.lstsq(J, rhs, rcond=None)[0]
 
     def casadi_vector_field(self):
@@ -190,9 +197,12 @@ class ContinuousKoopman(_OutputInputLift):
 
     def step_state(self, y: np.ndarray, u: np.ndarray, rtol: float = 1e-6, atol: float = 1e-9) -> np.ndarray:
         """Integrate ``F`` over one period Ts with u held (RK45, the given tolerances)."""
-        sol = solve_ivp(lambda t, yy: self.vector_field_at(yy, u), (0.0, self.Ts), y, rtol=rtol, atol=atol)
+        with np.errstate(over="ignore", invalid="ignore"):
+            sol = solve_ivp(lambda t, yy: self._field(yy, u), (0.0, self.Ts), y, rtol=rtol, atol=atol)
         if not sol.success:
             raise FloatingPointError(f"step_state: integration failed: {sol.message}")
+        if not np.all(np.isfinite(sol.y[:, -1])):
+            raise FloatingPointError("step_state: the state overflowed to inf or NaN")
         return sol.y[:, -1]
 
     def simulate(self, y0: Any, u: Any, history: None = None) -> np.ndarray:
