@@ -1,0 +1,20 @@
+"""Koopman model predictive control (thesis Ch. 4.1).
+
+- :class:`KMPC` — linear MPC of a linear Koopman model, condensed QP solved by DAQP (Algorithm 5).
+- :class:`KBMPC` — suboptimal bilinear MPC, input matrix re-linearized at each step (Algorithm 7).
+- :class:`KNMPC` — nonlinear MPC of a discrete or continuous nonlinear Koopman model with CasADi
+  (Algorithm 6, problems 4.2 and 4.6).
+- :class:`KNMPCLL` — an open-loop K-NMPC plan plus feedback from the local linearization along it
+  (4.3-4.5).
+
+Every controller has ``step(x_or_y, reference_window) -> MPCResult``; a solver failure warns
+(:class:`MPCFallbackWarning`) and falls back to the shifted previous plan.
+"""
+from .cost import MPCWeights
+from .kbmpc import KBMPC
+from .kmpc import KMPC
+from .knmpc import KNMPC, discretize
+from .ll import KNMPCLL
+from .result import MPCFallbackWarning, MPCResult, OpenLoopPlan, SolveStatus
+
+__all__ = ["MPCWeights", "MPCResult", "SolveStatus", "MPCFallbackWarning", "OpenLoopPlan", "KMPC", "KBMPC", "KNMPC", "KNMPCLL", "discretize"]

@@ -1,0 +1,214 @@
+"""The condensed ("dense") tracking QP of Korda and Mezic: states eliminated, inputs only.
+
+When the tracked outputs are affine in the stacked inputs ``U = [u[0]; ...; u[Nh-1]]`` (Nh*m,),
+``Yr = y_free + Gamma U`` with ``Yr = [C_ref y[1]; ...; C_ref y[Nh]]``, the cost of
+:mod:`softkoop.mpc.cost` is the QP ``0.5 U^T H U + f^T U + const`` with
+
+    H = 2 (Gamma^T Qbar Gamma + Rbar + D^T Sbar D)
+    f = 2 Gamma^T Qbar (y_free - r) + 2 Rbar u_off + 2 D^T Sbar (D u_off - e_0 u_prev)
+
+where ``Qbar = blkdiag(Q, ..., Q, Q_f)``, ``Rbar``/``Sbar`` repeat ``R``/``S``, ``D`` differences
+consecutive inputs (``e_0`` puts the previously applied input in block 0) and ``u_off`` is an
+optional fixed input offset (the open-loop plan of K-NMPC+LL, whose QP variable is the
+correction). The QP has ``m Nh`` variables whatever the dimension of the lifted state. It is solved
+by DAQP (a dual active-set solver) kept in one ``daqp.Model`` so that its active set carries over
+from one step to the next.
+
+For a linear model ``z+ = A z + B u`` the prediction matrices come from the stack
+``S = [Cr; Cr A; ...; Cr A^Nh]`` (``Cr = C_ref C``): ``y_free = S[p:] z0`` and ``Gamma`` is block
+Toeplitz in the Markov parameters ``S[:Nh p] B`` (:func:`output_power_stack`,
+:func:`block_toeplitz`). A bilinear model re-linearized at each step (4.9) only changes ``B``, so
+the stack is built once.
+"""
+from __future__ import annotations
+
+from typing import Sequence
+
+import daqp
+import numpy as np
+import scipy.linalg
+
+from .cost import MPCWeights
+
+__all__ = ["output_power_stack", "toeplitz_index", "block_toeplitz", "ltv_prediction",
+           "CondensedQP", "DaqpQP"]
+
+
+def output_power_stack(A: np.ndarray, Cr: np.ndarray, k: int) -> np.ndarray:
+    """``[Cr; Cr A; ...; Cr A^k]``, shape ((k+1) p, N), built by repeated right-multiplication."""
+    p = Cr.shape[0]
+    S = np.empty(((k + 1) * p, A.shape[0]))
+    S[:p] = Cr
+    for i in range(1, k + 1):
+        S[i * p:(i + 1) * p] = S[(i - 1) * p:i * p] @ A
+    return S
+
+
+def toeplitz_index(horizon: int, p: int, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """Indices mapping the stack ``[0; M_0; ...; M_{Nh-1}]`` ((Nh+1) p, m) to the block
+    lower-triangular Toeplitz matrix (Nh p, Nh m) with block (r, j) = ``M_{r-j}`` for r >= j."""
+    r = np.arange(horizon)[:, None]
+    j = np.arange(horizon)[None, :]
+    blk = np.where(r >= j, r - j + 1, 0)                       # block 0 of the stack is zero
+    rows = blk[:, None, :, None] * p + np.arange(p)[None, :, None, None]
+    shape = (horizon, p, horizon, m)
+    rows = np.broadcast_to(rows, shape).reshape(horizon * p, horizon * m)
+    cols = np.broadcast_to(np.arange(m)[None, None, None, :], shape).reshape(horizon * p, horizon * m)
+    return np.ascontiguousarray(rows), np.ascontiguousarray(cols)
+
+
+def block_toeplitz(markov: np.ndarray, p: int, index: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """Block lower-triangular Toeplitz matrix from Markov blocks ``markov`` (Nh p, m), block ``k``
+    in rows ``k p .. (k+1) p``; ``index`` from :func:`toeplitz_index`."""
+    padded = np.concatenate([np.zeros((p, markov.shape[1])), markov])
+    return padded[index]
+
+
+def ltv_prediction(A_seq: Sequence[np.ndarray], B_seq: Sequence[np.ndarray],
+                   Cr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Condensed prediction of a time-varying linear system ``d[i+1] = A_i d[i] + B_i v[i]``.
+
+    Parameters
+    ----------
+    A_seq, B_seq : sequences of Nh arrays, shapes (nx, nx) and (nx, m)
+    Cr : ndarray, shape (p, nx)
+
+    Returns
+    -------
+    Phi : ndarray, shape (Nh p, nx)
+    Gamma : ndarray, shape (Nh p, Nh m)
+        ``[Cr d[1]; ...; Cr d[Nh]] = Phi d[0] + Gamma [v[0]; ...; v[Nh-1]]``.
+    """
+    Nh = len(A_seq)
+    nx, m = B_seq[0].shape
+    p = Cr.shape[0]
+    Phi = np.empty((Nh * p, nx))
+    Gamma = np.zeros((Nh * p, Nh * m))
+    T = np.zeros((Nh, nx, m))          # T[j] = A_{i} ... A_{j+1} B_j after the update at step i
+    P = np.eye(nx)
+    for i in range(Nh):
+        T[:i] = np.einsum("ab,jbc->jac", A_seq[i], T[:i])
+        T[i] = B_seq[i]
+        P = A_seq[i] @ P
+        Phi[i * p:(i + 1) * p] = Cr @ P
+        Gamma[i * p:(i + 1) * p, :(i + 1) * m] = np.einsum("ab,jbc->ajc", Cr, T[:i + 1]).reshape(p, -1)
+    return Phi, Gamma
+
+
+class CondensedQP:
+    """Weights, bounds and the cost algebra of the condensed tracking QP (module docstring).
+
+    Parameters
+    ----------
+    horizon : int
+        ``Nh``.
+    n_ref, m : int
+        Number of tracked outputs and of inputs.
+    weights : MPCWeights
+    u_bounds : (ndarray (m,), ndarray (m,)) or None
+        Validated input bounds (see :func:`softkoop.mpc.cost.check_u_bounds`).
+    """
+
+    def __init__(self, horizon: int, n_ref: int, m: int, weights: MPCWeights,
+                 u_bounds: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        Q, Qf, R, S = weights.matrices(n_ref, m)
+        self.horizon, self.n_ref, self.m = horizon, n_ref, m
+        self.Qbar = scipy.linalg.block_diag(*([Q] * (horizon - 1) + [Qf]))
+        self.Rbar = np.kron(np.eye(horizon), R)
+        self.Sbar = np.kron(np.eye(horizon), S)
+        nU = horizon * m
+        self.D = np.eye(nU) - np.eye(nU, k=-m)
+        self.E0 = np.zeros((nU, m))
+        self.E0[:m] = np.eye(m)
+        DtS = self.D.T @ self.Sbar
+        self.H_u = 2.0 * (self.Rbar + DtS @ self.D)          # input part of the Hessian
+        self.L_prev = 2.0 * DtS @ self.E0                     # f gets -L_prev u_prev
+        self.L_off = self.H_u                                 # f gets +H_u u_off
+        self.has_rate = bool(np.any(S))
+        if u_bounds is None:
+            self.lo = np.full(nU, -np.inf)
+            self.hi = np.full(nU, np.inf)
+            self.has_box = False
+        else:
+            self.lo = np.tile(u_bounds[0], horizon)
+            self.hi = np.tile(u_bounds[1], horizon)
+            self.has_box = bool(np.isfinite(self.lo).any() or np.isfinite(self.hi).any())
+
+    def hessian(self, GtQ2: np.ndarray, Gamma: np.ndarray) -> np.ndarray:
+        """``H`` from ``GtQ2 = 2 Gamma^T Qbar`` and ``Gamma``."""
+        return GtQ2 @ Gamma + self.H_u
+
+    def check_hessian(self, H: np.ndarray) -> None:
+        """Raise ``ValueError`` if ``H`` is not positive definite (DAQP needs it)."""
+        try:
+            np.linalg.cholesky(H)
+        except np.linalg.LinAlgError:
+            raise ValueError(
+                "weights: the condensed Hessian is singular (fewer tracked outputs than inputs over the "
+                "horizon, or zero output weights); add a positive definite weights.input or weights.rate"
+            ) from None
+
+    def cost(self, U: np.ndarray, Yr: np.ndarray, r: np.ndarray, u_prev: np.ndarray) -> float:
+        """Cost of inputs ``U`` (Nh m,) with tracked outputs ``Yr`` (Nh p,) and targets ``r``."""
+        e = Yr - r
+        dU = self.D @ U - self.E0 @ u_prev
+        return float(e @ self.Qbar @ e + U @ self.Rbar @ U + dU @ self.Sbar @ dU)
+
+
+class DaqpQP:
+    """One ``daqp.Model`` reused across steps: set up once, then only updated.
+
+    Parameters
+    ----------
+    settings : dict or None
+        DAQP settings (e.g. ``{"iter_limit": 1000}``), see https://darnstrom.github.io/daqp/parameters.
+    """
+
+    def __init__(self, settings: dict | None = None) -> None:
+        self.settings = dict(settings or {})
+        self._model: daqp.Model | None = None
+        self._A: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Drop the workspace (and so the warm start)."""
+        self._model = None
+        self._A = None
+
+    @property
+    def needs_setup(self) -> bool:
+        """True before the first solve and after a failure: the next call must pass ``H``."""
+        return self._model is None
+
+    def solve(self, H: np.ndarray | None, f: np.ndarray, A: np.ndarray, bupper: np.ndarray,
+              blower: np.ndarray) -> tuple[np.ndarray | None, int, dict]:
+        """Solve ``min 0.5 x^T H x + f^T x`` s.t. ``blower <= [x_box; A x] <= bupper``.
+
+        ``H=None`` keeps the Hessian of the previous call; ``A`` is passed on only when it is a
+        different object from the previous call's. Returns ``(x, exitflag, info)``; ``x`` is
+        ``None`` when DAQP fails (exitflag <= 0), and the workspace is then rebuilt on the next call.
+        """
+        if self._model is None:
+            if H is None:
+                raise ValueError("H: the first solve needs the Hessian, received None")
+            model = daqp.Model()
+            flag, _ = model.setup(H, f, A, bupper, blower)
+            if self.settings:
+                model.settings = self.settings
+            if flag < 0:
+                return None, int(flag), {}
+            self._model, self._A = model, A
+        else:
+            A_new = None if (A is self._A or A.shape[0] == 0) else A
+            self._A = A
+            if bupper.size:
+                flag = self._model.update(H=H, f=f, A=A_new, bupper=bupper, blower=blower)
+            else:
+                flag = self._model.update(H=H, f=f)
+            if flag < 0:
+                self._model = None
+                return None, int(flag), {}
+        x, _, exitflag, info = self._model.solve()
+        if exitflag <= 0 or not np.all(np.isfinite(x)):
+            self._model = None
+            return None, int(exitflag), info
+        return np.asarray(x), int(exitflag), info

@@ -1,0 +1,78 @@
+"""K-BMPC (Algorithm 7, 4.8-4.10): bilinear Koopman MPC, suboptimal by re-linearizing the input
+matrix at the current lifted state."""
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import numpy as np
+
+from .._validation import as_array
+from .cost import MPCWeights
+from .kmpc import KMPC
+
+__all__ = ["KBMPC"]
+
+
+class KBMPC(KMPC):
+    """Koopman suboptimal bilinear MPC on ``z+ = A z + B u + sum_j H_j z u_j``.
+
+    At each step the bilinear terms are frozen at the current lifted state ``z[0]`` (4.8), giving
+    the linear model ``z+ = A z + (B + [H_1 z[0] ... H_m z[0]]) u`` (4.9), and the condensed QP of
+    :class:`KMPC` is rebuilt for that input matrix: its Markov parameters are the precomputed stack
+    ``[Cr; Cr A; ...; Cr A^(Nh-1)]`` times the new input matrix (no powers of ``A`` at run time).
+    The predictions ``y_pred`` are those of the linearized model (4.9).
+
+    Parameters
+    ----------
+    model : BilinearKoopman-like
+        Needs ``A_``, ``B_``, ``H_ (m, N, N)``, ``C_``, ``lift_state``, ``n_delays``, ``Ts``.
+    horizon, weights, output_selection, u_bounds, constraints, solver_settings
+        As :class:`KMPC`.
+    """
+
+    def __init__(self, model: Any, horizon: int, weights: MPCWeights = MPCWeights(), *,
+                 output_selection: Any = None, u_bounds: Any = None, constraints: Any = None,
+                 solver_settings: dict | None = None) -> None:
+        self._Hbil = self._check_H(model.H_, model.A_, model.B_)
+        super().__init__(model, horizon, weights, output_selection=output_selection, u_bounds=u_bounds,
+                         constraints=constraints, solver_settings=solver_settings)
+
+    @classmethod
+    def from_matrices(cls, A: Any, B: Any, C: Any, horizon: int, weights: MPCWeights = MPCWeights(), *,
+                      H: Any = None, lift: Callable | None = None, n_delays: int = 0,
+                      embed: Callable | None = None, Ts: float | None = None, output_selection: Any = None,
+                      u_bounds: Any = None, constraints: Any = None,
+                      solver_settings: dict | None = None) -> "KBMPC":
+        """Build from plain matrices; ``H (m, N, N)`` holds the bilinear terms (required)."""
+        if H is None:
+            raise ValueError("H: expected the bilinear matrices of shape (m, N, N), received None")
+        obj = cls.__new__(cls)
+        obj._Hbil = cls._check_H(H, A, B)
+        obj._setup(A, B, C, horizon, weights, lift=lift, n_delays=n_delays, embed=embed, Ts=Ts,
+                   output_selection=output_selection, u_bounds=u_bounds, constraints=constraints,
+                   solver_settings=solver_settings)
+        return obj
+
+    @staticmethod
+    def _check_H(H: Any, A: Any, B: Any) -> np.ndarray:
+        N, m = np.shape(B)
+        H = as_array("H", H, (m, N, N))
+        return np.ascontiguousarray(H)
+
+    def input_matrix(self, z0: np.ndarray) -> np.ndarray:
+        """``B + [H_1 z0 ... H_m z0]`` (4.9), shape (N, m)."""
+        return self.B + (self._Hbil @ z0).T
+
+    def _build_fixed(self) -> None:
+        Nh, m = self.horizon, self.n_inputs
+        self._A_qp = np.zeros((0, Nh * m))
+        self._Mz = None
+        self._H = None
+
+    def _matrices(self, z0: np.ndarray):
+        Gamma, GammaE = self._gamma(self.input_matrix(z0))
+        GtQ2 = Gamma.T @ self._Qbar2
+        H = self.qp.hessian(GtQ2, Gamma)
+        self._Gamma, self._H = Gamma, H
+        A_qp = GammaE if GammaE is not None else self._A_qp
+        return Gamma, GtQ2, H, A_qp, GtQ2 @ (self._Phi @ z0)

@@ -1,0 +1,201 @@
+"""K-MPC (Algorithm 5, problem 4.1): linear MPC of a linear Koopman model in condensed form."""
+from __future__ import annotations
+
+import time
+from typing import Any, Callable
+
+import numpy as np
+
+from .._validation import as_matrix
+from ._base import RecedingHorizon
+from ._fastlift import single_sample_lift
+from .condensed import CondensedQP, DaqpQP, block_toeplitz, output_power_stack, toeplitz_index
+from .cost import MPCWeights, check_constraints, output_selection_matrix, reference_window
+from .result import MPCResult, SolveStatus
+
+__all__ = ["KMPC"]
+
+
+class KMPC(RecedingHorizon):
+    """Koopman linear MPC (Algorithm 5) on ``z+ = A z + B u``, ``y = C z``.
+
+    The tracked outputs are ``C_ref y``; the cost and constraints are those of
+    :mod:`softkoop.mpc.cost`. The lifted states are eliminated (condensed form, see
+    :mod:`softkoop.mpc.condensed`), so the QP has ``m Nh`` variables. Everything but the linear term
+    and the constraint bounds is built once here; each :meth:`step` is one warm-started DAQP solve.
+
+    Parameters
+    ----------
+    model : LinearKoopman-like
+        Needs ``A_ (N, N)``, ``B_ (N, m)``, ``C_ (n, N)``, ``lift_state(x) -> z``, ``n_delays``,
+        ``embed`` and ``Ts``.
+    horizon : int
+        Prediction horizon ``Nh`` >= 1 (steps).
+    weights : MPCWeights
+        Cost weights.
+    output_selection : array_like (n_ref, n), sequence of int or None
+        ``C_ref`` of (4.12); default all outputs.
+    u_bounds : (array_like (m,), array_like (m,)) or None
+        Input box ``lo <= u <= hi``.
+    constraints : (E (c, n), F (c, m), b (c,)) or None
+        Polyhedral constraints ``E y[i] + F u[i] <= b``, ``i = 0..Nh-1``.
+    solver_settings : dict or None
+        DAQP settings.
+
+    Raises
+    ------
+    ValueError
+        On bad shapes, horizon or weights, or a singular condensed Hessian.
+    """
+
+    def __init__(self, model: Any, horizon: int, weights: MPCWeights = MPCWeights(), *,
+                 output_selection: Any = None, u_bounds: Any = None, constraints: Any = None,
+                 solver_settings: dict | None = None) -> None:
+        lift = model.lift_state
+        if hasattr(model, "lift_"):
+            lift = single_sample_lift(model.lift_, int(getattr(model, "n_state_vars_", model.C_.shape[0])))
+        self._setup(model.A_, model.B_, model.C_, horizon, weights, lift=lift,
+                    n_delays=getattr(model, "n_delays", 0), embed=getattr(model, "embed", None),
+                    Ts=getattr(model, "Ts", None), output_selection=output_selection, u_bounds=u_bounds,
+                    constraints=constraints, solver_settings=solver_settings)
+
+    @classmethod
+    def from_matrices(cls, A: Any, B: Any, C: Any, horizon: int, weights: MPCWeights = MPCWeights(), *,
+                      lift: Callable | None = None, n_delays: int = 0, embed: Callable | None = None,
+                      Ts: float | None = None, output_selection: Any = None, u_bounds: Any = None,
+                      constraints: Any = None, solver_settings: dict | None = None) -> "KMPC":
+        """Build from plain matrices ``A (N, N)``, ``B (N, m)``, ``C (n, N)``.
+
+        ``lift(x) -> z (N,)`` maps the (snapshot) state given to :meth:`step` to the lifted state;
+        ``None`` means :meth:`step` receives ``z`` itself. Other parameters as in the constructor.
+        """
+        obj = cls.__new__(cls)
+        obj._setup(A, B, C, horizon, weights, lift=lift, n_delays=n_delays, embed=embed, Ts=Ts,
+                   output_selection=output_selection, u_bounds=u_bounds, constraints=constraints,
+                   solver_settings=solver_settings)
+        return obj
+
+    # -- construction -------------------------------------------------------------------------
+    def _setup(self, A, B, C, horizon, weights, *, lift, n_delays, embed, Ts, output_selection,
+               u_bounds, constraints, solver_settings) -> None:
+        A = as_matrix("A", A)
+        N = A.shape[0]
+        A = as_matrix("A", A, N, N)
+        B = as_matrix("B", B, None, N)
+        C = as_matrix("C", C, N)
+        m, n = B.shape[1], C.shape[0]
+        self.A, self.B, self.C = A, B, C
+        self.state_dim = N
+        self._lift = lift
+        n_hist = n if lift is not None else N
+        self._init_common(horizon, n_hist, m, n_delays if lift is not None else 0, embed, Ts,
+                          weights, u_bounds)
+        self.output_selection = output_selection_matrix(output_selection, n)
+        self.n_ref = p = self.output_selection.shape[0]
+        Nh = self.horizon
+        self.Cr = self.output_selection @ C
+        self.qp = CondensedQP(Nh, p, m, weights, self.u_bounds)
+        self._solver = DaqpQP(solver_settings)
+        self._S = output_power_stack(A, self.Cr, Nh)            # [Cr; Cr A; ...; Cr A^Nh]
+        self._Phi = self._S[p:]
+        self._idx = toeplitz_index(Nh, p, m)
+        self._Qbar2 = 2.0 * self.qp.Qbar
+        cons = check_constraints(constraints, n, m)
+        self.constraints = cons
+        if cons is not None:
+            E, F, b = cons
+            c = E.shape[0]
+            self._SE = output_power_stack(A, E @ C, Nh - 1)     # [E C; E C A; ...]
+            self._idxE = toeplitz_index(Nh, c, m)
+            self._b_stack = np.tile(b, Nh)
+            self._c = c
+        if p * Nh < m * Nh:
+            self.qp.check_hessian(self.qp.H_u)
+        self._build_fixed()
+
+    def _gamma(self, B: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Condensed input maps of the tracked outputs and of the constraints for input matrix B."""
+        p, Nh = self.n_ref, self.horizon
+        Gamma = block_toeplitz(self._S[:Nh * p] @ B, p, self._idx)
+        GammaE = None
+        if self.constraints is not None:
+            c = self._c
+            markovE = np.concatenate([self.constraints[1], self._SE[:(Nh - 1) * c] @ B])
+            GammaE = block_toeplitz(markovE, c, self._idxE)
+        return Gamma, GammaE
+
+    def _build_fixed(self) -> None:
+        Gamma, GammaE = self._gamma(self.B)
+        self._Gamma = Gamma
+        self._GtQ2 = Gamma.T @ self._Qbar2
+        self._H = self.qp.hessian(self._GtQ2, Gamma)
+        self.qp.check_hessian(self._H)
+        self._Mz = self._GtQ2 @ self._Phi                        # f = Mz z0 - GtQ2 r - L_prev u_prev
+        self._A_qp = GammaE if GammaE is not None else np.zeros((0, self.horizon * self.n_inputs))
+
+    def _reset_solver(self) -> None:
+        if hasattr(self, "_solver"):
+            self._solver.reset()
+
+    # -- the loop -----------------------------------------------------------------------------
+    def lifted_state(self, x_or_y: Any) -> np.ndarray:
+        """``z0`` for a state or output (see :meth:`step`), updating the delay history."""
+        x = self._history.state(x_or_y)
+        return x if self._lift is None else np.asarray(self._lift(x), dtype=float)
+
+    def _bounds(self, z0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        qp = self.qp
+        parts_hi, parts_lo = [], []
+        if qp.has_box:
+            parts_hi.append(qp.hi)
+            parts_lo.append(qp.lo)
+        if self.constraints is not None:
+            parts_hi.append(self._b_stack - self._SE @ z0)
+            parts_lo.append(np.full(self._b_stack.shape, -np.inf))
+        if not parts_hi:
+            return np.zeros(0), np.zeros(0)
+        if len(parts_hi) == 1:
+            return parts_hi[0], parts_lo[0]
+        return np.concatenate(parts_hi), np.concatenate(parts_lo)
+
+    def _matrices(self, z0: np.ndarray):
+        """``(Gamma, 2 Gamma^T Qbar, H or None if unchanged, A_qp, 2 Gamma^T Qbar Phi z0)``."""
+        return self._Gamma, self._GtQ2, None, self._A_qp, self._Mz @ z0
+
+    def step(self, x: Any, reference: Any) -> MPCResult:
+        """One K-MPC step: lift, solve (4.1) in condensed form, return the first input.
+
+        Parameters
+        ----------
+        x : array_like, shape (n_x,) or (n,)
+            The model's snapshot state, or just the newest output (the delay history is then kept
+            here). With ``from_matrices(lift=None)`` the lifted state ``z`` (N,).
+        reference : array_like, shape (Nh, n_ref), (Nh + 1, n_ref) or (n_ref,)
+            Targets of ``C_ref y[1..Nh]`` (see :func:`softkoop.mpc.cost.reference_window`).
+
+        Returns
+        -------
+        MPCResult
+            ``status`` is ``FALLBACK`` (with a warning) when DAQP fails.
+        """
+        t0 = time.perf_counter()
+        z0 = self.lifted_state(x)
+        r = reference_window(reference, self.horizon, self.n_ref).ravel()
+        Gamma, GtQ2, H, A_qp, fz = self._matrices(z0)
+        y_free = self._Phi @ z0
+        f = fz - GtQ2 @ r
+        if self.qp.has_rate:
+            f -= self.qp.L_prev @ self._u_prev
+        bu, bl = self._bounds(z0)
+        if H is None and self._solver.needs_setup:
+            H = self._H
+        U, flag, _ = self._solver.solve(H, f, A_qp, bu, bl)
+        if U is None:
+            plan = self._fallback_plan(f"DAQP exitflag {flag}")
+            U, status, msg = plan.ravel(), SolveStatus.FALLBACK, f"DAQP exitflag {flag}"
+        else:
+            status, msg = SolveStatus.OPTIMAL, ""
+        Yr = y_free + Gamma @ U
+        y_pred = np.concatenate([self.Cr @ z0, Yr]).reshape(self.horizon + 1, self.n_ref)
+        cost = self.qp.cost(U, Yr, r, self._u_prev)
+        return self._finish(U.reshape(self.horizon, self.n_inputs), y_pred, cost, status, t0, msg)

@@ -1,0 +1,86 @@
+"""What one MPC step returns: the input to apply, the plan behind it and how it was obtained."""
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["SolveStatus", "MPCResult", "MPCFallbackWarning", "OpenLoopPlan"]
+
+
+class SolveStatus(enum.Enum):
+    """Outcome of one controller step.
+
+    ``OPTIMAL``
+        The solver reported convergence; ``u`` is the first input of its solution.
+    ``INACCURATE``
+        The solver stopped at its iteration limit but its iterate satisfies the model's dynamics
+        and the constraints to tolerance; it is used as is.
+    ``FALLBACK``
+        The solver failed; ``u_plan`` is the previous plan shifted by one step (the last input
+        repeated), clipped into the input bounds. A :class:`MPCFallbackWarning` was issued.
+    """
+
+    OPTIMAL = "optimal"
+    INACCURATE = "inaccurate"
+    FALLBACK = "fallback"
+
+
+class MPCFallbackWarning(RuntimeWarning):
+    """Issued when a solver fails and a controller falls back to its shifted previous plan."""
+
+
+@dataclass(frozen=True)
+class MPCResult:
+    """One step of a receding-horizon controller.
+
+    Parameters
+    ----------
+    u : ndarray, shape (m,)
+        Input to apply now (``u_plan[0]``), in the plant's input units.
+    u_plan : ndarray, shape (Nh, m)
+        Planned inputs over the horizon.
+    y_pred : ndarray, shape (Nh + 1, n_ref)
+        Predicted tracked outputs ``C_ref y[i]`` for ``i = 0..Nh`` under ``u_plan``; row 0 is the
+        current (measured) one.
+    cost : float
+        Value of the MPC cost of ``u_plan`` over predictions ``1..Nh`` (the constant term of the
+        current output is left out).
+    status : SolveStatus
+        How the plan was obtained.
+    solve_time : float
+        Wall time of the whole step in s (lifting, building the QP/NLP data and solving).
+    message : str
+        The solver's own status text when it did not report success, else ``""``.
+    """
+
+    u: np.ndarray
+    u_plan: np.ndarray
+    y_pred: np.ndarray
+    cost: float
+    status: SolveStatus
+    solve_time: float
+    message: str = ""
+
+
+@dataclass(frozen=True)
+class OpenLoopPlan:
+    """An input sequence computed offline on a model, and the model's trajectory under it.
+
+    Parameters
+    ----------
+    x : ndarray, shape (T + 1, n_x)
+        Model (snapshot) states; ``x[0]`` is the initial state.
+    u : ndarray, shape (T, m)
+        Inputs; ``u[k]`` is held from step ``k`` to ``k + 1``.
+    solve_time : float
+        Total wall time spent computing the plan, s.
+    """
+
+    x: np.ndarray
+    u: np.ndarray
+    solve_time: float = 0.0
+
+    def __len__(self) -> int:
+        return self.u.shape[0]

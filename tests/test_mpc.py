@@ -1,0 +1,239 @@
+"""K-MPC and K-BMPC (thesis Algorithms 5 and 7, problems 4.1 and 4.8-4.10) in condensed form."""
+import warnings
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from softkoop.closed_loop import run_closed_loop
+from softkoop.mpc import KBMPC, KMPC, MPCFallbackWarning, MPCWeights, SolveStatus
+from softkoop.mpc.condensed import ltv_prediction
+
+N, M, NOUT, NH = 8, 2, 3, 6
+SEL = [0, 2]
+
+
+def random_system(seed=0, N=N, m=M, rho=0.95):
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((N, N))
+    A *= rho / np.max(np.abs(np.linalg.eigvals(A)))
+    B = rng.standard_normal((N, m))
+    C = np.eye(NOUT, N)
+    return A, B, C, rng
+
+
+WEIGHTS = MPCWeights(running=np.diag([1.0, 2.0]), terminal=5.0, input=0.1, rate=0.05)
+
+
+def sparse_qp_solution(A, B, C, z0, ref, u_prev, weights, sel, lo, hi, cons, Bfun=None):
+    """The non-condensed problem (4.1): states kept as variables, solved by HiGHS through CasADi."""
+    Q, Qf, R, S = weights.matrices(len(sel), B.shape[1])
+    opti = ca.Opti("conic")
+    Z = opti.variable(A.shape[0], NH + 1)
+    U = opti.variable(B.shape[1], NH)
+    Cr = np.eye(C.shape[0])[sel] @ C
+    J = 0
+    opti.subject_to(Z[:, 0] == z0)
+    for i in range(NH):
+        opti.subject_to(Z[:, i + 1] == A @ Z[:, i] + B @ U[:, i])
+        if cons is not None:
+            E, F, b = cons
+            opti.subject_to(E @ (C @ Z[:, i]) + F @ U[:, i] <= b)
+        opti.subject_to(opti.bounded(lo, U[:, i], hi))
+        e = Cr @ Z[:, i + 1] - ref[i]
+        W = Qf if i == NH - 1 else Q
+        du = U[:, i] - (u_prev if i == 0 else U[:, i - 1])
+        J += ca.bilin(W, e, e) + ca.bilin(R, U[:, i], U[:, i]) + ca.bilin(S, du, du)
+    opti.minimize(J)
+    opti.solver("highs", {"highs.output_flag": False})
+    sol = opti.solve()
+    return np.array(sol.value(U)).T, float(sol.value(J)), np.array(sol.value(Cr @ Z)).T
+
+
+def test_condensed_qp_equals_sparse_qp():
+    A, B, C, rng = random_system(0)
+    E, F = rng.standard_normal((2, NOUT)), rng.standard_normal((2, M))
+    b = np.array([2.5, 2.3])
+    lo, hi = -0.4 * np.ones(M), 0.4 * np.ones(M)
+    ctl = KMPC.from_matrices(A, B, C, NH, WEIGHTS, output_selection=SEL, u_bounds=(lo, hi), constraints=(E, F, b))
+    u_prev = np.array([0.1, -0.2])
+    ctl.reset(u_prev)
+    for _ in range(3):                       # several steps: the warm start must not change the answer
+        z0, ref = rng.standard_normal(N), rng.standard_normal((NH, 2))
+        res = ctl.step(z0, ref)
+        U, J, Y = sparse_qp_solution(A, B, C, z0, ref, u_prev, WEIGHTS, SEL, lo, hi, (E, F, b))
+        assert res.status is SolveStatus.OPTIMAL
+        np.testing.assert_allclose(res.u_plan, U, atol=1e-6)
+        np.testing.assert_allclose(res.cost, J, rtol=1e-7)
+        np.testing.assert_allclose(res.y_pred, Y, atol=1e-6)
+        assert res.u.shape == (M,) and res.y_pred.shape == (NH + 1, 2) and res.solve_time > 0
+        u_prev = res.u
+
+
+def test_constraints_hold_and_bind():
+    A, B, C, rng = random_system(1)
+    E = np.array([[1.0, 0.0, 0.0]])          # y_1 + u_1 <= 0.2
+    F = np.array([[1.0, 0.0]])
+    b = np.array([0.2])
+    lo, hi = np.array([-0.3, -0.1]), np.array([0.3, 0.1])
+    ctl = KMPC.from_matrices(A, B, C, NH, MPCWeights(running=100.0, input=1e-3), output_selection=SEL,
+                             u_bounds=(lo, hi), constraints=(E, F, b))
+    z0 = np.zeros(N)
+    res = ctl.step(z0, np.full(2, 5.0))      # far target: constraints must bind
+    assert res.status is SolveStatus.OPTIMAL
+    assert np.all(res.u_plan >= lo - 1e-9) and np.all(res.u_plan <= hi + 1e-9)
+    assert np.isclose(np.abs(res.u_plan[:, 1]).max(), 0.1)   # box active
+    # predicted outputs of all n model outputs from the plan
+    z, g = z0.copy(), []
+    for i in range(NH):
+        g.append(E @ (C @ z) + F @ res.u_plan[i])
+        z = A @ z + B @ res.u_plan[i]
+    g = np.array(g).ravel()
+    assert np.all(g <= b + 1e-9)
+    assert np.isclose(g.max(), b[0], atol=1e-9)              # polyhedral constraint active
+
+
+class LinearPlant:
+    """z+ = A z + B u, y = z (a plant for closed-loop tests)."""
+
+    def __init__(self, A, B, Ts=0.1):
+        self.A, self.B, self.Ts = A, B, Ts
+        self.n_outputs, self.n_inputs = A.shape[0], B.shape[1]
+        self.u_bounds = (np.full(self.n_inputs, -np.inf), np.full(self.n_inputs, np.inf))
+
+    def reset(self, z0=None):
+        self.z = np.zeros(self.n_outputs) if z0 is None else np.asarray(z0, float)
+        return self.z.copy()
+
+    def step(self, u):
+        self.z = self.A @ self.z + self.B @ u
+        return self.z.copy()
+
+
+def test_kmpc_tracks_a_step_without_steady_state_error():
+    A = np.array([[0.9, 0.1], [0.0, 0.8]])
+    B = np.array([[0.0], [0.5]])
+    ctl = KMPC.from_matrices(A, B, np.eye(2), 10, MPCWeights(running=1.0, terminal=10.0, rate=0.1),
+                             output_selection=[0])
+    ref = np.full((80, 1), 1.5)
+    out = run_closed_loop(LinearPlant(A, B), ctl, ref, progress=False)
+    assert out.errors[-1] < 1e-6              # offset-free: no input-magnitude weight
+    assert out.errors[0] == pytest.approx(1.5)
+    assert all(s is SolveStatus.OPTIMAL for s in out.statuses)
+
+
+def test_infeasible_step_falls_back_to_shifted_plan():
+    A, B, C, rng = random_system(2)
+    cons = (np.zeros((1, NOUT)), np.array([[1.0, 0.0]]), np.array([10.0]))
+    ctl = KMPC.from_matrices(A, B, C, NH, WEIGHTS, output_selection=SEL, u_bounds=(-1.0, 1.0), constraints=cons)
+    first = ctl.step(rng.standard_normal(N), rng.standard_normal((NH, 2)))
+    assert first.status is SolveStatus.OPTIMAL
+    ctl.constraints[2][:] = -10.0            # u_1 <= -10 contradicts the box
+    ctl._b_stack[:] = -10.0
+    with pytest.warns(MPCFallbackWarning, match="shifted previous plan"):
+        res = ctl.step(rng.standard_normal(N), rng.standard_normal((NH, 2)))
+    assert res.status is SolveStatus.FALLBACK and "exitflag" in res.message
+    np.testing.assert_allclose(res.u_plan, np.vstack([first.u_plan[1:], first.u_plan[-1:]]))
+    assert ctl.status is SolveStatus.FALLBACK and np.array_equal(ctl.u, res.u)
+
+
+def test_kbmpc_equals_kmpc_on_the_linearized_model():
+    A, B, C, rng = random_system(3)
+    H = 0.1 * rng.standard_normal((M, N, N))
+    kw = dict(output_selection=SEL, u_bounds=(-0.5, 0.5))
+    ctl = KBMPC.from_matrices(A, B, C, NH, WEIGHTS, H=H, **kw)
+    u_prev = np.zeros(M)
+    for _ in range(3):
+        z0, ref = rng.standard_normal(N), rng.standard_normal((NH, 2))
+        B_eff = B + np.stack([H[j] @ z0 for j in range(M)], axis=1)      # (4.9)
+        np.testing.assert_allclose(ctl.input_matrix(z0), B_eff)
+        lin = KMPC.from_matrices(A, B_eff, C, NH, WEIGHTS, **kw)
+        lin.reset(u_prev)
+        res, ref_res = ctl.step(z0, ref), lin.step(z0, ref)
+        np.testing.assert_allclose(res.u_plan, ref_res.u_plan, atol=1e-9)
+        np.testing.assert_allclose(res.cost, ref_res.cost, rtol=1e-9)
+        u_prev = res.u
+
+
+def test_delay_history_from_outputs_matches_explicit_state():
+    """With d = 1, step(y) builds x = [y_k, y_{k-1}, u_{k-1}] (4.15) from its own history."""
+    rng = np.random.default_rng(4)
+    n, m = 2, 1
+    nx = n + (n + m)
+    A = 0.5 * rng.standard_normal((nx + 1, nx + 1)) / np.sqrt(nx)
+    B = rng.standard_normal((nx + 1, m))
+    C = np.eye(n, nx + 1)
+    lift = lambda x: np.concatenate([x, [x[0] * x[1]]])          # noqa: E731
+    kw = dict(lift=lift, n_delays=1, u_bounds=(-1.0, 1.0))
+    a = KMPC.from_matrices(A, B, C, 4, MPCWeights(input=0.1), **kw)
+    b = KMPC.from_matrices(A, B, C, 4, MPCWeights(input=0.1), **kw)
+    y0, y1 = rng.standard_normal(n), rng.standard_normal(n)
+    r0 = a.step(y0, np.ones(n))
+    b.step(np.concatenate([y0, y0, [0.0]]), np.ones(n))         # history starts at rest
+    r1 = a.step(y1, np.ones(n))
+    r1b = b.step(np.concatenate([y1, y0, r0.u]), np.ones(n))
+    np.testing.assert_allclose(r1.u_plan, r1b.u_plan)
+
+
+def test_ltv_prediction_matches_rollout():
+    rng = np.random.default_rng(5)
+    A = [rng.standard_normal((4, 4)) for _ in range(5)]
+    B = [rng.standard_normal((4, 2)) for _ in range(5)]
+    Cr = rng.standard_normal((3, 4))
+    Phi, Gamma = ltv_prediction(A, B, Cr)
+    d, V = rng.standard_normal(4), rng.standard_normal((5, 2))
+    x, ys = d.copy(), []
+    for i in range(5):
+        x = A[i] @ x + B[i] @ V[i]
+        ys.append(Cr @ x)
+    np.testing.assert_allclose(Phi @ d + Gamma @ V.ravel(), np.concatenate(ys), atol=1e-12)
+
+
+# -- named errors ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("weights, match", [
+    (MPCWeights(running=-1.0), "weights.running: expected a weight >= 0"),
+    (MPCWeights(input=np.array([1.0, -1.0])), "weights.input: expected diagonal entries >= 0"),
+    (MPCWeights(terminal=np.array([[1.0, 2.0], [2.0, 1.0]])), "weights.terminal: expected a positive semidefinite"),
+    (MPCWeights(rate=np.ones(3)), r"weights.rate: expected a diagonal of length 2"),
+    (MPCWeights(running=np.array([[1.0, 0.5], [0.0, 1.0]])), "weights.running: expected a symmetric"),
+])
+def test_bad_weights_raise(weights, match):
+    A, B, C, _ = random_system()
+    with pytest.raises(ValueError, match=match):
+        KMPC.from_matrices(A, B, C, NH, weights, output_selection=SEL)
+
+
+def test_singular_hessian_raises():
+    A, B, C, _ = random_system()
+    with pytest.raises(ValueError, match="singular"):
+        KMPC.from_matrices(A, B, C, NH, MPCWeights(running=1.0, input=0.0), output_selection=[0])
+
+
+def test_bad_shapes_and_horizons_raise():
+    A, B, C, _ = random_system()
+    with pytest.raises(ValueError, match=r"A: expected shape \(8, 8\)"):
+        KMPC.from_matrices(A[:, :7], B, C, NH)
+    with pytest.raises(ValueError, match=r"B: expected shape \(8, \?\)"):
+        KMPC.from_matrices(A, B[:5], C, NH)
+    with pytest.raises(ValueError, match="horizon: expected an integer >= 1"):
+        KMPC.from_matrices(A, B, C, 0, MPCWeights(input=1.0))
+    with pytest.raises(TypeError, match="horizon: expected an integer"):
+        KMPC.from_matrices(A, B, C, 2.5, MPCWeights(input=1.0))
+    with pytest.raises(TypeError, match="weights: expected softkoop.mpc.MPCWeights"):
+        KMPC.from_matrices(A, B, C, NH, {"running": 1.0})
+    with pytest.raises(ValueError, match="u_bounds: expected lo <= hi"):
+        KMPC.from_matrices(A, B, C, NH, MPCWeights(input=1.0), u_bounds=(1.0, -1.0))
+    with pytest.raises(ValueError, match="output_selection: expected distinct output indices"):
+        KMPC.from_matrices(A, B, C, NH, MPCWeights(input=1.0), output_selection=[0, 5])
+    with pytest.raises(ValueError, match=r"constraints F: expected shape \(2, 2\)"):
+        KMPC.from_matrices(A, B, C, NH, MPCWeights(input=1.0), constraints=(np.ones((2, 3)), np.ones((1, 2)), [1, 1]))
+    with pytest.raises(ValueError, match=r"H: expected shape \(2, 8, 8\)"):
+        KBMPC.from_matrices(A, B, C, NH, MPCWeights(input=1.0), H=np.zeros((2, 8, 7)))
+    ctl = KMPC.from_matrices(A, B, C, NH, MPCWeights(input=1.0), output_selection=SEL)
+    with pytest.raises(ValueError, match=r"reference: expected shape \(6, 2\)"):
+        ctl.step(np.zeros(N), np.zeros((5, 2)))
+    with pytest.raises(ValueError, match=r"x: expected the snapshot state of shape \(8,\)"):
+        ctl.step(np.zeros(7), np.zeros((NH, 2)))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert ctl.step(np.zeros(N), np.zeros((NH + 1, 2))).status is SolveStatus.OPTIMAL
