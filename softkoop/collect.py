@@ -5,15 +5,15 @@ when they exist:
 
 * ``plant.sample_initial(rng) -> dict``: keyword arguments of ``plant.reset`` for a random initial
   condition (used when ``randomize_initial=True``);
-* ``plant.simulate(u, **reset_kwargs) -> Trajectory``: a fast whole-trajectory path (used instead
-  of a Python loop over ``plant.step`` when present);
+* ``plant.simulate(u, **reset_kwargs) -> Trajectory``: a whole-trajectory path that resets the
+  plant with ``reset_kwargs`` first (used instead of a Python loop over ``plant.step`` when present);
+* ``plant.set_load(w)``: called before a trial when a load is given.
 
-and records the load in ``Trajectory.w`` when the plant has a ``w`` attribute (the current load) or a
-load is passed.
+The load is recorded in ``Trajectory.w`` as the plant's ``simulate`` reports it, else from a ``w``
+attribute of the plant (its current load), else as passed.
 """
 from __future__ import annotations
 
-import inspect
 import logging
 from typing import Callable
 
@@ -29,14 +29,6 @@ __all__ = ["collect", "run_trial"]
 log = logging.getLogger(__name__)
 
 InputSource = Callable[[np.random.Generator, int], np.ndarray]
-
-
-def _reset_accepts_w(plant) -> bool:
-    try:
-        params = inspect.signature(plant.reset).parameters
-    except (TypeError, ValueError):
-        return False
-    return "w" in params or any(p.kind is p.VAR_KEYWORD for p in params.values())
 
 
 def run_trial(plant, u, reset_kwargs: dict | None = None) -> Trajectory:
@@ -89,7 +81,9 @@ def collect(plant, inputs: "InputSource | np.ndarray", *, n_trials: int = 1, dur
     progress : bool, default True
         Show a tqdm progress bar over trials.
     w : array_like, shape (p,) or (n_trials, p), optional
-        Load per trial, passed to ``plant.reset(w=...)``; ``None`` keeps the plant's current load.
+        Load for every trial or one row per trial, applied with ``plant.set_load`` before the trial
+        (e.g. ``[tip mass kg, gravity angle rad]`` for the 3-link arm, thesis Sec. 5.2.1);
+        ``None`` keeps the plant's current load.
 
     Returns
     -------
@@ -121,8 +115,8 @@ def collect(plant, inputs: "InputSource | np.ndarray", *, n_trials: int = 1, dur
             loads = np.tile(loads, (n_trials, 1))
         elif loads.ndim != 2 or loads.shape[0] != n_trials:
             raise ValueError(f"w: expected shape (p,) or ({n_trials}, p), received {loads.shape}")
-        if not _reset_accepts_w(plant):
-            raise ValueError(f"w: {type(plant).__name__}.reset takes no load argument w")
+        if not callable(getattr(plant, "set_load", None)):
+            raise ValueError(f"w: {type(plant).__name__} has no set_load(w) to apply a load")
     sampler = getattr(plant, "sample_initial", None) if randomize_initial else None
     if randomize_initial and sampler is None:
         log.debug("%s has no sample_initial hook; trials start from reset() defaults", type(plant).__name__)
@@ -133,7 +127,7 @@ def collect(plant, inputs: "InputSource | np.ndarray", *, n_trials: int = 1, dur
         u = as_matrix("inputs(rng, T)", u, plant.n_inputs, n_samples)
         kwargs = dict(sampler(rng)) if sampler is not None else {}
         if loads is not None:
-            kwargs["w"] = loads[trial]
+            plant.set_load(loads[trial])
         traj = run_trial(plant, u, kwargs)
         if traj.w is None and loads is not None:
             traj = Trajectory(traj.t, traj.y, traj.u, np.tile(loads[trial], (n_samples, 1)), traj.meta)

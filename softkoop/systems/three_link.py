@@ -35,7 +35,7 @@ while the servo acts on ``ku / d`` ~ 1 s. Each sampling interval (zero-order hol
 integrated by SUNDIALS CVODES (variable-order BDF, Newton with the exact Jacobian from CasADi's
 automatic differentiation) at ``rtol = 1e-7``, ``atol = 1e-9`` by default; :meth:`ThreeLinkArm.simulate`
 runs the whole input sequence in one C-level loop (``mapaccum``). ``scipy.integrate.solve_ivp``
-(``method='Radau'``, ``'LSODA'``...) is available as an independent, about 30x slower, reference;
+(``method='Radau'``, ``'LSODA'``...) is available as an independent reference, 50-200x slower;
 ``benchmarks/bench_three_link.py`` prints the speed and accuracy of each choice.
 
 Parameters
@@ -189,7 +189,7 @@ class ThreeLinkArm:
     method : str, default 'cvodes'
         ``'cvodes'``: SUNDIALS CVODES through CasADi (see the module docstring). Any other value is
         passed as ``method`` to ``scipy.integrate.solve_ivp`` (``'Radau'``, ``'LSODA'``, ``'BDF'``,
-        ``'RK45'``...), about 30x slower (explicit ``RK45`` slower still, the joints being stiff);
+        ``'RK45'``...), 50-200x slower (explicit ``RK45`` slower still, the joints being stiff);
         use it as an independent reference.
     rtol, atol : float, default 1e-7, 1e-9
         Relative and absolute tolerances for each sampling interval. At the defaults the link

@@ -1,0 +1,57 @@
+"""Speed and accuracy of the 3-link arm's integrators, and the Chapter 3.2 dataset (12,000 samples).
+
+Run: ``.venv/bin/python benchmarks/bench_three_link.py [--quick]``. Prints a table: milliseconds of
+CPU per sampling interval under random ramp-and-hold inputs and the largest link-end error against
+a CVODES solution at rtol 1e-12; the solve_ivp rows are the baseline (measured in the same run).
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from softkoop.collect import collect
+from softkoop.inputs import RampAndHold
+from softkoop.systems import ThreeLinkArm
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--quick", action="store_true", help="shorter runs")
+    args = parser.parse_args()
+    n_fast, n_slow = (200, 20) if args.quick else (600, 60)
+
+    arm = ThreeLinkArm(rtol=1e-12, atol=1e-14)
+    lo, hi = arm.u_bounds
+    gen = RampAndHold(lo, hi, arm.Ts, ramp_time=1.0, hold_time=1.0)
+    u = gen(0, n_fast)
+    alpha0 = [0.3, -0.2, 0.1]
+    ref = arm.simulate(u, alpha0=alpha0).y
+
+    rows = []
+    for method, rtol, atol in [("cvodes", 1e-7, 1e-9), ("cvodes", 1e-8, 1e-10), ("cvodes", 1e-6, 1e-8),
+                               ("LSODA", 1e-8, 1e-10), ("Radau", 1e-8, 1e-10), ("BDF", 1e-8, 1e-10)]:
+        plant = ThreeLinkArm(method=method, rtol=rtol, atol=atol)
+        n = n_fast if method == "cvodes" else n_slow
+        t0 = time.process_time()
+        y = plant.simulate(u[:n], alpha0=alpha0).y
+        dt = time.process_time() - t0
+        rows.append((f"{method} rtol={rtol:g} atol={atol:g}", n, 1e3 * dt / n, np.abs(y - ref[:n]).max()))
+
+    print(f"{'integrator':34s} {'steps':>6s} {'ms CPU/step':>12s} {'max |dy| (m)':>13s}")
+    for name, n, ms, err in rows:
+        print(f"{name:34s} {n:6d} {ms:12.3f} {err:13.2e}")
+
+    plant = ThreeLinkArm()
+    n_trials, duration = (4, 30.0) if args.quick else (20, 30.0)
+    t0, c0 = time.perf_counter(), time.process_time()
+    data = collect(plant, gen, n_trials=n_trials, duration=duration, seed=0, progress=False)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    n = sum(len(d) for d in data)
+    print(f"\ncollect(ThreeLinkArm(), RampAndHold(ramp 1 s, hold 1 s), n_trials={n_trials}, "
+          f"duration={duration:g}): {n} samples in {wall:.2f} s wall, {cpu:.2f} s CPU")
+
+
+if __name__ == "__main__":
+    main()
