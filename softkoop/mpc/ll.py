@@ -115,9 +115,9 @@ class KNMPCLL(RecedingHorizon):
         x
             As :meth:`softkoop.mpc.KMPC.step`.
         reference : array_like, optional
-            As :meth:`softkoop.mpc.KMPC.step`; required with ``track="reference"``. With
-            ``track="plan"`` it only enters the reported ``cost``, which then is the tracking cost
-            of the predicted outputs (the plan's own outputs when omitted).
+            As :meth:`softkoop.mpc.KMPC.step`; required with ``track="reference"``, ignored with
+            ``track="plan"`` (the reported ``cost`` then weighs the deviation from the plan's
+            outputs and the total input).
         k : int, optional
             Index into the plan; default the number of steps taken since :meth:`reset`.
         """
@@ -130,10 +130,10 @@ class KNMPCLL(RecedingHorizon):
         iu = np.minimum(np.arange(k, k + Nh), T - 2)
         xb, ub = self.plan.x[ix], self.plan.u[iu]
         y_plan = (xb[1:] @ self._Cr.T).ravel()
-        if reference is None:
-            if self.track == "reference":
-                raise ValueError("reference: track='reference' needs the reference window, received None")
-            r = y_plan
+        if self.track == "plan":
+            r = y_plan                       # the cost is that of the deviation from the plan
+        elif reference is None:
+            raise ValueError("reference: track='reference' needs the reference window, received None")
         else:
             r = reference_window(reference, Nh, p).ravel()
         Aj, Bj = self._jac(xb[:-1].T, ub.T)

@@ -1,0 +1,59 @@
+"""The closed-loop runner and the tracking error (4.18)."""
+import numpy as np
+import pytest
+
+from softkoop.closed_loop import ClosedLoopResult, run_closed_loop, tracking_error
+from softkoop.mpc import KMPC, MPCWeights, SolveStatus
+from softkoop.references import circle
+
+
+class Integrator:
+    """y+ = y + Ts u in the plane."""
+
+    Ts, n_outputs, n_inputs = 0.1, 2, 2
+    u_bounds = (np.full(2, -1.0), np.full(2, 1.0))
+
+    def reset(self, y0=(0.0, 0.0)):
+        self.y = np.asarray(y0, float).copy()
+        return self.y.copy()
+
+    def step(self, u):
+        self.y = self.y + self.Ts * np.asarray(u)
+        return self.y.copy()
+
+
+def controller(horizon=5):
+    return KMPC.from_matrices(np.eye(2), 0.1 * np.eye(2), np.eye(2), horizon,
+                              MPCWeights(running=10.0, terminal=100.0, input=1e-3), u_bounds=(-1.0, 1.0))
+
+
+def test_tracking_error_is_euclidean_distance():
+    np.testing.assert_allclose(tracking_error([[3.0, 4.0], [0.0, 0.0]], [[0.0, 0.0], [0.0, 1.0]]), [5.0, 1.0])
+    with pytest.raises(ValueError, match=r"reference: expected shape \(2, 2\)"):
+        tracking_error(np.zeros((2, 2)), np.zeros((3, 2)))
+
+
+def test_run_closed_loop_records_the_run():
+    ref = circle(0.1, 6.0, radius=0.2, centre=(0.2, 0.0))
+    plant = Integrator()
+    out = run_closed_loop(plant, controller(), ref, progress=False, reset_kwargs={"y0": (0.4, 0.0)})
+    T = len(ref)
+    assert isinstance(out, ClosedLoopResult)
+    assert out.trajectory.y.shape == (T, 2) and out.trajectory.u.shape == (T, 2)
+    assert out.solve_times.shape == (T - 1,) and len(out.statuses) == T - 1
+    assert out.status_counts() == {"OPTIMAL": T - 1}
+    np.testing.assert_allclose(out.errors, np.linalg.norm(out.trajectory.y - ref.y, axis=1))
+    # the plant's outputs are the responses to the recorded inputs
+    np.testing.assert_allclose(out.trajectory.y[1:], out.trajectory.y[:-1] + 0.1 * out.trajectory.u[:-1])
+    assert np.all(np.abs(out.trajectory.u) <= 1.0 + 1e-9)
+    assert out.mean_error < 0.02 and out.mean_solve_time > 0
+    assert out.controller == "KMPC"
+
+
+def test_run_closed_loop_arguments():
+    with pytest.raises(ValueError, match="reference: expected at least 2 rows"):
+        run_closed_loop(Integrator(), controller(), np.zeros((1, 2)), progress=False)
+    out = run_closed_loop(Integrator(), controller(), np.ones((50, 2)), n_steps=10, progress=False,
+                          output_selection=np.eye(2))
+    assert out.trajectory.y.shape == (11, 2) and out.errors[0] == pytest.approx(np.sqrt(2))
+    assert all(s is SolveStatus.OPTIMAL for s in out.statuses)

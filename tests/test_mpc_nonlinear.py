@@ -1,0 +1,115 @@
+"""K-NMPC (Algorithm 6, problems 4.2 and 4.6) and K-NMPC+LL (4.3-4.5)."""
+import casadi as ca
+import numpy as np
+import pytest
+import scipy.linalg
+
+from softkoop.mpc import KMPC, KNMPC, KNMPCLL, MPCFallbackWarning, MPCWeights, OpenLoopPlan, SolveStatus, discretize
+
+NX, M, NH = 4, 2, 5
+W = MPCWeights(running=np.diag([1.0, 2.0]), terminal=5.0, input=0.1, rate=0.05)
+
+
+def linear_system(seed=0):
+    rng = np.random.default_rng(seed)
+    A = rng.standard_normal((NX, NX))
+    A *= 0.9 / np.max(np.abs(np.linalg.eigvals(A)))
+    B = rng.standard_normal((NX, M))
+    return A, B, rng
+
+
+def casadi_map(A, B):
+    x, u = ca.SX.sym("x", NX), ca.SX.sym("u", M)
+    return ca.Function("lin", [x, u], [ca.mtimes(ca.DM(A), x) + ca.mtimes(ca.DM(B), u)])
+
+
+def test_knmpc_on_a_linear_map_equals_kmpc():
+    A, B, rng = linear_system(0)
+    kw = dict(output_selection=[0, 2], u_bounds=(-0.5, 0.5))
+    nm = KNMPC.from_function(casadi_map(A, B), NX, NH, W, **kw)
+    lin = KMPC.from_matrices(A, B, np.eye(NX), NH, W, **kw)
+    for _ in range(3):                           # warm-started steps
+        x0, ref = rng.standard_normal(NX), rng.standard_normal((NH, 2))
+        a, b = nm.step(x0, ref), lin.step(x0, ref)
+        assert a.status is SolveStatus.OPTIMAL
+        np.testing.assert_allclose(a.u_plan, b.u_plan, atol=1e-6)
+        np.testing.assert_allclose(a.y_pred, b.y_pred, atol=1e-6)
+        np.testing.assert_allclose(a.cost, b.cost, rtol=1e-6)
+
+
+def test_nonlinear_plan_respects_model_and_bounds():
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    f = ca.Function("pend", [x, u], [ca.vertcat(x[0] + 0.1 * x[1], x[1] - 0.1 * ca.sin(x[0]) + 0.1 * u[0])])
+    nm = KNMPC.from_function(f, 2, 8, MPCWeights(running=10.0, input=0.01), output_selection=[0],
+                             u_bounds=(-1.0, 1.0))
+    res = nm.step(np.zeros(2), np.full(1, 0.5))
+    assert res.status is SolveStatus.OPTIMAL
+    assert np.all(np.abs(res.u_plan) <= 1.0 + 1e-8)
+    xk, ys = np.zeros(2), [0.0]
+    for uk in res.u_plan:                        # the predicted outputs follow the model (4.2)
+        xk = np.asarray(f(xk, uk)).ravel()
+        ys.append(xk[0])
+    np.testing.assert_allclose(res.y_pred[:, 0], ys, atol=1e-7)
+    assert res.y_pred[-1, 0] > 0.2               # it moves towards the target
+
+
+def test_continuous_variant_discretizes_by_zero_order_hold():
+    A, B, rng = linear_system(1)
+    y, u = ca.SX.sym("y", NX), ca.SX.sym("u", M)
+    fc = ca.Function("vf", [y, u], [ca.mtimes(ca.DM(A - np.eye(NX)), y) + ca.mtimes(ca.DM(B), u)])
+    Ts = 0.1
+    F = discretize(fc, Ts, rk_steps=4)
+    Md = scipy.linalg.expm(np.block([[A - np.eye(NX), B], [np.zeros((M, NX + M))]]) * Ts)
+    x0, u0 = rng.standard_normal(NX), rng.standard_normal(M)
+    np.testing.assert_allclose(np.asarray(F(x0, u0)).ravel(), Md[:NX, :NX] @ x0 + Md[:NX, NX:] @ u0, atol=1e-8)
+    nm = KNMPC.from_function(fc, NX, NH, W, continuous=True, Ts=Ts, output_selection=[0, 1])
+    assert nm.continuous and nm.step(x0, np.zeros(2)).status is SolveStatus.OPTIMAL
+
+
+def test_knmpc_failure_falls_back():
+    A, B, rng = linear_system(2)
+    cons = (np.zeros((1, NX)), np.array([[1.0, 0.0]]), np.array([-2.0]))   # u_1 <= -2 but u_1 >= -1
+    nm = KNMPC.from_function(casadi_map(A, B), NX, NH, W, output_selection=[0, 2], u_bounds=(-1.0, 1.0),
+                             constraints=cons)
+    with pytest.warns(MPCFallbackWarning):
+        res = nm.step(rng.standard_normal(NX), np.zeros(2))
+    assert res.status is SolveStatus.FALLBACK and res.message
+    np.testing.assert_allclose(res.u_plan, 0.0)          # no previous plan: the previous input held
+    assert res.y_pred.shape == (NH + 1, 2) and np.isfinite(res.cost)
+
+
+def test_knmpc_bad_arguments_raise():
+    A, B, _ = linear_system()
+    with pytest.raises(TypeError, match="model: expected a model with casadi_step"):
+        KNMPC(object(), NH, W)
+    with pytest.raises(ValueError, match="solver: expected 'sqpmethod' or 'ipopt'"):
+        KNMPC.from_function(casadi_map(A, B), NX, NH, W, solver="snopt")
+    with pytest.raises(ValueError, match="n_delays: expected n \\+ \\(n \\+ m\\) d = 4"):
+        KNMPC.from_function(casadi_map(A, B), 2, NH, W)
+    with pytest.raises(ValueError, match="Ts: a continuous model needs the sampling period"):
+        KNMPC.from_function(casadi_map(A, B), NX, NH, W, continuous=True)
+
+
+def test_local_linearization_feedback():
+    A, B, rng = linear_system(3)
+    f = casadi_map(A, B)
+    nm = KNMPC.from_function(f, NX, NH, W, output_selection=[0, 1], u_bounds=(-2.0, 2.0))
+    ref = np.column_stack([np.linspace(0, 1, 30), np.zeros(30)])
+    plan = nm.plan(np.zeros(NX), ref, progress=False)
+    assert isinstance(plan, OpenLoopPlan) and plan.x.shape == (30, NX) and plan.u.shape == (29, M)
+    ll = KNMPCLL.from_knmpc(nm, plan)
+    # on the plan there is nothing to correct (4.5 with du = 0)
+    for k in range(3):
+        res = ll.step(plan.x[k])
+        np.testing.assert_allclose(res.u, plan.u[k], atol=1e-9)
+    # a disturbed run: the feedback brings the state back towards the plan, open loop does not
+    x_ol = x_ll = plan.x[0] + np.array([0.5, -0.5, 0.3, 0.0])
+    ll.reset()
+    for k in range(29):
+        x_ll = A @ x_ll + B @ ll.step(x_ll).u
+        x_ol = A @ x_ol + B @ plan.u[k]
+    assert np.linalg.norm((x_ll - plan.x[-1])[:2]) < 0.5 * np.linalg.norm((x_ol - plan.x[-1])[:2])
+    with pytest.raises(ValueError, match="track: expected 'plan' or 'reference'"):
+        KNMPCLL(f, NX, plan, NH, W, track="both")
+    with pytest.raises(ValueError, match="plan: expected x"):
+        KNMPCLL(f, NX, OpenLoopPlan(plan.x[:, :2], plan.u), NH, W)
