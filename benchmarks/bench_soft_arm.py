@@ -33,31 +33,41 @@ def ramp_and_hold(m: int, Ts: float, duration: float, Tu: float, seed: int) -> n
                             for i in range(m)])
 
 
+def _timed(fn) -> tuple[float, float]:
+    """Wall-clock and process CPU seconds of ``fn()``."""
+    w0, c0 = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - w0, time.process_time() - c0
+
+
 def speed_table(duration: float) -> None:
-    print(f"\nReal-time factor over {duration:.0f} s of simulated ramp-and-hold input (higher is faster)")
+    print(f"\nReal-time factor over {duration:.0f} s of simulated ramp-and-hold input (higher is faster); "
+          f"wall clock / CPU time of this process (the CPU figure is what an idle core would give)")
     print(f"{'preset':<12} {'Ts [s]':>7} {'substeps':>8} {'dt [ms]':>8} {'nv':>4} "
-          f"{'step loop':>10} {'simulate':>9} {'raw mj_step':>12}")
+          f"{'step loop':>14} {'simulate':>14} {'raw mj_step':>14}")
     for preset in ("laser", "tip6", "manipulator"):
         arm = SoftArm(preset, seed=0)
         u = ramp_and_hold(arm.n_inputs, arm.Ts, duration, 3.0, seed=1)
         arm.reset(seed=0)
-        t0 = time.perf_counter()
-        for uk in u:
-            arm.step(uk)
-        rtf_step = len(u) * arm.Ts / (time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        arm.simulate(u, seed=0)
-        rtf_sim = len(u) * arm.Ts / (time.perf_counter() - t0)
-        arm.reset()
-        data, model = arm.data, arm.model
-        n_sub = arm._n_sub
-        t0 = time.perf_counter()
-        for uk in u:
-            data.ctrl[:] = uk[arm._line_of_act]
-            mujoco.mj_step(model, data, nstep=n_sub)
-        rtf_raw = len(u) * arm.Ts / (time.perf_counter() - t0)
-        print(f"{preset:<12} {arm.Ts:>7.3f} {n_sub:>8d} {1e3 * model.opt.timestep:>8.2f} {model.nv:>4d} "
-              f"{rtf_step:>10.1f} {rtf_sim:>9.1f} {rtf_raw:>12.1f}")
+
+        def loop():
+            for uk in u:
+                arm.step(uk)
+
+        def raw():
+            data, model, n_sub, lines = arm.data, arm.model, arm._n_sub, arm._line_of_act
+            for uk in u:
+                data.ctrl[:] = uk[lines]
+                mujoco.mj_step(model, data, nstep=n_sub)
+
+        cells = []
+        for fn in (loop, lambda: arm.simulate(u, seed=0), raw):
+            arm.reset(seed=0)
+            wall, cpu = _timed(fn)
+            sim = len(u) * arm.Ts
+            cells.append(f"{sim / wall:>6.1f} / {sim / cpu:>5.1f}")
+        print(f"{preset:<12} {arm.Ts:>7.3f} {arm._n_sub:>8d} {1e3 * arm.model.opt.timestep:>8.2f} "
+              f"{arm.model.nv:>4d} " + " ".join(f"{c:>14}" for c in cells))
 
 
 def _regressors(y: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -91,26 +101,25 @@ def _nrmse(y: np.ndarray, yh: np.ndarray, span: np.ndarray) -> float:
 def nonlinearity_table(train_s: float, val_s: float) -> None:
     print(f"\nLinear ARX vs degree-2 polynomial NARX (regressors y_k, y_k-1, u_k, u_k-1); "
           f"{train_s:.0f} s training, {val_s:.0f} s validation; NRMSE % averaged over outputs")
-    print(f"{'preset':<12} {'features':>9} {'ARX 1-step':>11} {'poly 1-step':>12} "
+    print(f"{'preset':<12} {'data':<10} {'features':>9} {'ARX 1-step':>11} {'poly 1-step':>12} "
           f"{'ARX free-run':>13} {'poly free-run':>14}")
     for preset in ("laser", "tip6", "manipulator"):
-        arm = SoftArm(preset, seed=0)
-        trains = [arm.simulate(ramp_and_hold(arm.n_inputs, arm.Ts, train_s / 2, Tu, seed=10 + i), seed=i)
-                  for i, Tu in enumerate((2.0, 4.0))]
-        val = arm.simulate(ramp_and_hold(arm.n_inputs, arm.Ts, val_s, 3.0, seed=99), seed=99)
-        XY = [_regressors(tr.y, tr.u) for tr in trains]
-        X, Y = np.vstack([a for a, _ in XY]), np.vstack([b for _, b in XY])
-        span = np.ptp(np.vstack([tr.y for tr in trains] + [val.y]), axis=0)
-        Xv, Yv = _regressors(val.y, val.u)
-        row = []
-        poly = PolynomialFeatures(2, include_bias=False)
-        models = {"arx": _fit(X, Y, None), "poly": _fit(X, Y, poly)}
-        for name in ("arx", "poly"):
-            row.append(_nrmse(Yv, models[name](Xv), span))
-        for name in ("arx", "poly"):
-            row.append(_nrmse(val.y, _free_run(models[name], val.y, val.u), span))
-        print(f"{preset:<12} {poly.n_output_features_:>9d} {row[0]:>11.2f} {row[1]:>12.2f} "
-              f"{row[2]:>13.2f} {row[3]:>14.2f}")
+        for label, changes in (("measured", {}),
+                               ("noise-free", dict(noise_std=0.0, velocity_noise_std=0.0, disturbance_std=0.0))):
+            arm = getattr(SoftArm, preset)(seed=0, **changes)
+            trains = [arm.simulate(ramp_and_hold(arm.n_inputs, arm.Ts, train_s / 2, Tu, seed=10 + i), seed=i)
+                      for i, Tu in enumerate((2.0, 4.0))]
+            val = arm.simulate(ramp_and_hold(arm.n_inputs, arm.Ts, val_s, 3.0, seed=99), seed=99)
+            XY = [_regressors(tr.y, tr.u) for tr in trains]
+            X, Y = np.vstack([a for a, _ in XY]), np.vstack([b for _, b in XY])
+            span = np.ptp(np.vstack([tr.y for tr in trains] + [val.y]), axis=0)
+            Xv, Yv = _regressors(val.y, val.u)
+            poly = PolynomialFeatures(2, include_bias=False)
+            models = {"arx": _fit(X, Y, None), "poly": _fit(X, Y, poly)}
+            row = [_nrmse(Yv, models[name](Xv), span) for name in ("arx", "poly")]
+            row += [_nrmse(val.y, _free_run(models[name], val.y, val.u), span) for name in ("arx", "poly")]
+            print(f"{preset:<12} {label:<10} {poly.n_output_features_:>9d} {row[0]:>11.2f} {row[1]:>12.2f} "
+                  f"{row[2]:>13.2f} {row[3]:>14.2f}", flush=True)
 
 
 def main() -> None:
