@@ -284,14 +284,14 @@ class SoftArm:
         u = np.asarray(u, dtype=float)
         if u.shape != (self.n_inputs,):
             u = as_vector("u", u, self.n_inputs, finite=False)
+        if u.min() >= -_BOUND_TOL and u.max() <= 10.0 + _BOUND_TOL:    # False for NaN too
+            return u       # round-off within _BOUND_TOL is removed by MuJoCo's ctrlrange
         if not np.isfinite(u).all():
             raise NonFiniteInputError(f"u: expected finite command voltages, received {u}")
-        if u.min() < -_BOUND_TOL or u.max() > 10.0 + _BOUND_TOL:
-            bad = np.flatnonzero((u < -_BOUND_TOL) | (u > 10.0 + _BOUND_TOL)).tolist()
-            raise InputOutOfBoundsError(
-                f"u: expected command voltages in [0, 10] V, received {u} (entries {bad} out of bounds; "
-                f"use SoftArm.clip to saturate explicitly)")
-        return u       # round-off within _BOUND_TOL is removed by MuJoCo's ctrlrange
+        bad = np.flatnonzero((u < -_BOUND_TOL) | (u > 10.0 + _BOUND_TOL)).tolist()
+        raise InputOutOfBoundsError(
+            f"u: expected command voltages in [0, 10] V, received {u} (entries {bad} out of bounds; "
+            f"use SoftArm.clip to saturate explicitly)")
 
     def _check_stable(self) -> None:
         if self.data.warning[self._badqacc].number:
