@@ -253,6 +253,19 @@ def test_simulate_returns_trajectory_and_is_deterministic():
     np.testing.assert_allclose(arm.output(arm.state[0]), traj.y[-1])
 
 
+def test_pickle_and_copy_keep_parameters_load_and_state():
+    import copy
+    import pickle
+
+    arm = ThreeLinkArm(ThreeLinkParams(damping=2.0), w=(0.5, 0.1), rtol=1e-8)
+    arm.reset([0.1, 0.2, 0.3], [0.0, 1.0, 0.0])
+    for clone in (pickle.loads(pickle.dumps(arm)), copy.deepcopy(arm)):
+        assert clone.params == arm.params and clone.rtol == 1e-8
+        np.testing.assert_array_equal(clone.w, arm.w)
+        np.testing.assert_array_equal(np.concatenate(clone.state), np.concatenate(arm.state))
+        np.testing.assert_array_equal(clone.step([0.1, 0.0, 0.0]), copy.deepcopy(arm).step([0.1, 0.0, 0.0]))
+
+
 def test_set_load_and_reset_load():
     arm = ThreeLinkArm()
     arm.set_load([1.0, 0.3])

@@ -233,6 +233,20 @@ class ThreeLinkArm:
         self.set_load(w)
         self._x = np.zeros(2 * N_LINKS)
 
+    def __getstate__(self) -> dict:
+        # the CasADi graphs are rebuilt on unpickling (they do not pickle without a context)
+        return {"params": self.params, "w": self._w, "method": self.method, "rtol": self.rtol,
+                "atol": self.atol, "x": self._x}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["params"], w=state["w"], method=state["method"], rtol=state["rtol"],
+                      atol=state["atol"])
+        self._x = np.array(state["x"], dtype=float)
+
+    def __repr__(self) -> str:
+        return (f"ThreeLinkArm({self.params!r}, w={self._w.tolist()}, method={self.method!r}, "
+                f"rtol={self.rtol:g}, atol={self.atol:g})")
+
     # ------------------------------------------------------------------ Plant interface
     @property
     def u_bounds(self) -> tuple[np.ndarray, np.ndarray]:
