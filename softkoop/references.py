@@ -260,14 +260,14 @@ def block_m(Ts: float, duration: float, *, centre: Sequence = (0.0, 0.0), width:
 
 
 def three_link_m(Ts: float = 0.05, duration: float = 15.0, *, centre: Sequence = (0.0, 0.7),
-                 size: float = 0.4, start: Sequence | None = (0.0, 0.99)) -> Reference:
+                 size: float = 0.4, start: Sequence | None = (0.0, 1.0)) -> Reference:
     """The Ch. 4.2 task for the simulated 3-link arm: a block M in 15 s from the hanging pose.
 
-    The arm's tip hangs at (0, 0.99) m (3 links of 0.33 m; the beta axis points down) and reaches a
-    disc of radius 0.99 m. The thesis does not give the letter's size, so we choose a ``size`` x
-    ``size`` single-stroke M (0.4 m) centred at (0, 0.7) m: its lowest corners (+-0.2, 0.9) m stay
-    inside the reach (0.92 m from the shoulder), and the path starts with a lead-in from the hanging
-    tip ``start``.
+    The arm's tip hangs at (0, 1) m (3 links of 1/3 m, 0.33 m in the thesis; the beta axis points
+    down) and reaches a disc of radius 1 m. The thesis does not give the letter's size, so we choose
+    a ``size`` x ``size`` single-stroke M (0.4 m) centred at (0, 0.7) m: its lowest corners
+    (+-0.2, 0.9) m stay well inside the reach (0.92 m from the shoulder), and the path starts with a
+    lead-in from the hanging tip ``start`` (pass the plant's own rest output).
     """
     s = check_positive("size", size)
     return block_m(Ts, duration, centre=centre, width=s, height=s, style="stroke", up=-1.0,

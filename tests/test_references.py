@@ -61,8 +61,10 @@ def test_block_m_fits_its_box_and_flips():
 def test_three_link_m_is_reachable_and_starts_hanging():
     ref = R.three_link_m()                       # Ch. 4.2: 15 s at Ts = 0.05 s
     assert len(ref) == 301 and ref.duration == pytest.approx(15.0)
-    np.testing.assert_allclose(ref.y[0], [0.0, 0.99])
-    assert np.linalg.norm(ref.y, axis=1).max() <= 0.99 + 1e-12   # 3 links x 0.33 m (Ch. 3.2)
+    np.testing.assert_allclose(ref.y[0], [0.0, 1.0])
+    assert np.linalg.norm(ref.y, axis=1).max() <= 1.0 + 1e-12     # inside the 1 m reach (3 links, Ch. 3.2)
+    corner = np.argmin(np.linalg.norm(ref.y - [-0.2, 0.9], axis=1))   # end of the lead-in
+    assert np.linalg.norm(ref.y[corner:], axis=1).max() < 0.93
 
 
 def test_from_mat_matches_thesis_way_points():
