@@ -207,12 +207,13 @@ class SoftArmParams:
         Ts = 0.083 s (12 Hz, as in the thesis's control and load-estimation experiments); payload
         0-0.3 kg at the gripper. The regulator error is calibrated so that under 10 s sinusoids the
         end effector strays from its mean period by about 9.5 mm on average (Ch. 5.3.1: 9.45 mm).
+        Physics step 6 ms (laser, tip6: 4 ms): outputs within 0.4 mm of a 0.5 ms integration.
         """
         return cls(n_sections=3, links_per_section=4, section_length=0.7 / 3, radius=0.03,
                    tendon_offset=0.02, section_mass=0.15, tip_mass=0.10, bend_stiffness=1.2,
                    bend_damping=0.6, axial_stiffness=6000.0, axial_damping=40.0, max_force=60.0,
                    strain_zero_force=0.18, pressure_max=275e3, lag=0.2, output="ends", Ts=0.083,
-                   timestep=0.004, noise_std=0.002, disturbance_std=0.4, disturbance_time=1.0)
+                   timestep=0.006, noise_std=0.002, disturbance_std=0.4, disturbance_time=1.0)
 
 
 #: Preset name -> constructor of its parameters.
