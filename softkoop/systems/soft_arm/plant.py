@@ -158,6 +158,9 @@ class SoftArm:
     def reset(self, seed: int | np.random.Generator | None = None, payload: float | None = None) -> np.ndarray:
         """Put the arm at rest, hanging with all pressures at zero.
 
+        The rest state for each payload is computed once (3 s of settling) and cached. The
+        regulator error restarts from a draw of its stationary distribution.
+
         Parameters
         ----------
         seed : int or Generator, optional
