@@ -46,7 +46,7 @@ class StateHistory:
         """The snapshot state (n_x,) from ``x`` (n_x,) itself or the newest output ``y`` (n,)."""
         v = x_or_y if type(x_or_y) is np.ndarray and x_or_y.dtype == np.float64 else np.asarray(x_or_y, float)
         if v.shape == (self.n_x,):
-            if not np.isfinite(v).all():
+            if not np.isfinite(v.sum()):
                 raise ValueError("x: expected finite values, received NaN or infinite entries")
             return v
         if v.shape != (self.n,):

@@ -114,6 +114,8 @@ class CondensedQP:
         Q, Qf, R, S = weights.matrices(n_ref, m)
         self.horizon, self.n_ref, self.m = horizon, n_ref, m
         self.Qbar = scipy.linalg.block_diag(*([Q] * (horizon - 1) + [Qf]))
+        d = np.diag(self.Qbar)
+        self._qdiag = d.copy() if np.array_equal(self.Qbar, np.diag(d)) else None
         self.Rbar = np.kron(np.eye(horizon), R)
         self.Sbar = np.kron(np.eye(horizon), S)
         nU = horizon * m
@@ -149,10 +151,21 @@ class CondensedQP:
             ) from None
 
     def cost(self, U: np.ndarray, Yr: np.ndarray, r: np.ndarray, u_prev: np.ndarray) -> float:
-        """Cost of inputs ``U`` (Nh m,) with tracked outputs ``Yr`` (Nh p,) and targets ``r``."""
+        """Cost of inputs ``U`` (Nh m,) with tracked outputs ``Yr`` (Nh p,) and targets ``r``
+        (evaluated directly; after a successful solve :meth:`cost_from_fval` is cheaper)."""
         e = Yr - r
         dU = self.D @ U - self.E0 @ u_prev
         return float(e @ self.Qbar @ e + U @ self.Rbar @ U + dU @ self.Sbar @ dU)
+
+
+    def cost_from_fval(self, fval: float, e_free: np.ndarray, u_prev: np.ndarray,
+                       S: np.ndarray | None = None) -> float:
+        """The cost from the QP value ``0.5 U^T H U + f^T U`` (no input offset): adds the constant
+        ``e_free^T Qbar e_free + u_prev^T S u_prev`` with ``e_free = y_free - r``."""
+        c = e_free @ (self._qdiag * e_free) if self._qdiag is not None else e_free @ (self.Qbar @ e_free)
+        if self.has_rate:
+            c += u_prev @ self.Sbar[:self.m, :self.m] @ u_prev
+        return float(fval + c)
 
 
 class DaqpQP:
@@ -207,8 +220,9 @@ class DaqpQP:
             if flag < 0:
                 self._model = None
                 return None, int(flag), {}
-        x, _, exitflag, info = self._model.solve()
-        if exitflag <= 0 or not np.all(np.isfinite(x)):
+        x, fval, exitflag, info = self._model.solve()
+        if exitflag <= 0:
             self._model = None
             return None, int(exitflag), info
-        return np.asarray(x), int(exitflag), info
+        info["fval"] = fval
+        return x, int(exitflag), info

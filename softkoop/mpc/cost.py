@@ -150,6 +150,6 @@ def reference_window(reference: Any, horizon: int, n_ref: int) -> np.ndarray:
     else:
         raise ValueError(f"reference: expected shape ({horizon}, {n_ref}), ({horizon + 1}, {n_ref}) or "
                          f"({n_ref},), received {r.shape}")
-    if not np.isfinite(out).all():
+    if not np.isfinite(out.sum()):
         raise ValueError("reference: expected finite values, received NaN or infinite entries")
     return out

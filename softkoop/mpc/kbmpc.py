@@ -64,15 +64,17 @@ class KBMPC(KMPC):
         return self.B + (self._Hbil @ z0).T
 
     def _build_fixed(self) -> None:
-        Nh, m = self.horizon, self.n_inputs
-        self._A_qp = np.zeros((0, Nh * m))
-        self._Mz = None
+        self._A_qp = np.zeros((0, self.horizon * self.n_inputs))
         self._H = None
 
-    def _matrices(self, z0: np.ndarray):
+    def _linear_term(self, z0: np.ndarray, r: np.ndarray):
         Gamma, GammaE = self._gamma(self.input_matrix(z0))
         GtQ2 = Gamma.T @ self._Qbar2
-        H = self.qp.hessian(GtQ2, Gamma)
-        self._Gamma, self._H = Gamma, H
+        self._Gamma = Gamma
+        e_free = self._Phi @ z0 - r
         A_qp = GammaE if GammaE is not None else self._A_qp
-        return Gamma, GtQ2, H, A_qp, GtQ2 @ (self._Phi @ z0)
+        return GtQ2 @ e_free, e_free, self.qp.hessian(GtQ2, Gamma), A_qp
+
+    def _predict(self, z0: np.ndarray, U: np.ndarray) -> np.ndarray:
+        Yr = self._Phi @ z0 + self._Gamma @ U
+        return np.concatenate([self.Cr @ z0, Yr]).reshape(self.horizon + 1, self.n_ref)

@@ -96,6 +96,9 @@ class KMPC(RecedingHorizon):
         self.Cr = self.output_selection @ C
         self.qp = CondensedQP(Nh, p, m, weights, self.u_bounds)
         self._solver = DaqpQP(solver_settings)
+        self._empty = np.zeros(0)
+        self._z_shape = (N,)
+        self._ref_shape = (self.horizon, p)
         self._S = output_power_stack(A, self.Cr, Nh)            # [Cr; Cr A; ...; Cr A^Nh]
         self._Phi = self._S[p:]
         self._idx = toeplitz_index(Nh, p, m)
@@ -126,12 +129,26 @@ class KMPC(RecedingHorizon):
 
     def _build_fixed(self) -> None:
         Gamma, GammaE = self._gamma(self.B)
+        Nh, m, p, N = self.horizon, self.n_inputs, self.n_ref, self.state_dim
         self._Gamma = Gamma
-        self._GtQ2 = Gamma.T @ self._Qbar2
-        self._H = self.qp.hessian(self._GtQ2, Gamma)
+        GtQ2 = Gamma.T @ self._Qbar2
+        self._H = self.qp.hessian(GtQ2, Gamma)
         self.qp.check_hessian(self._H)
-        self._Mz = self._GtQ2 @ self._Phi                        # f = Mz z0 - GtQ2 r - L_prev u_prev
-        self._A_qp = GammaE if GammaE is not None else np.zeros((0, self.horizon * self.n_inputs))
+        # [f; y_free - r] = M2 @ [z0; r]  (f = 2 Gamma^T Qbar (Phi z0 - r), before the rate term)
+        self._M2 = np.block([[GtQ2 @ self._Phi, -GtQ2], [self._Phi, -np.eye(Nh * p)]])
+        # y_pred = Psi @ [z0; U]
+        self._Psi = np.block([[self.Cr, np.zeros((p, Nh * m))], [self._Phi, Gamma]])
+        self._nU = Nh * m
+        self._A_qp = GammaE if GammaE is not None else np.zeros((0, Nh * m))
+
+    def _linear_term(self, z0: np.ndarray, r: np.ndarray):
+        """``(f without the rate term, y_free - r, H or None if unchanged, A_qp)`` for this step."""
+        w = self._M2 @ np.concatenate((z0, r))
+        return w[:self._nU], w[self._nU:], None, self._A_qp
+
+    def _predict(self, z0: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """Tracked outputs ``C_ref y[0..Nh]`` (Nh + 1, n_ref) of plan ``U`` from ``z0``."""
+        return (self._Psi @ np.concatenate((z0, U))).reshape(self.horizon + 1, self.n_ref)
 
     def _reset_solver(self) -> None:
         if hasattr(self, "_solver"):
@@ -145,6 +162,8 @@ class KMPC(RecedingHorizon):
 
     def _bounds(self, z0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         qp = self.qp
+        if self.constraints is None:
+            return (qp.hi, qp.lo) if qp.has_box else (self._empty, self._empty)
         parts_hi, parts_lo = [], []
         if qp.has_box:
             parts_hi.append(qp.hi)
@@ -157,10 +176,6 @@ class KMPC(RecedingHorizon):
         if len(parts_hi) == 1:
             return parts_hi[0], parts_lo[0]
         return np.concatenate(parts_hi), np.concatenate(parts_lo)
-
-    def _matrices(self, z0: np.ndarray):
-        """``(Gamma, 2 Gamma^T Qbar, H or None if unchanged, A_qp, 2 Gamma^T Qbar Phi z0)``."""
-        return self._Gamma, self._GtQ2, None, self._A_qp, self._Mz @ z0
 
     def step(self, x: Any, reference: Any) -> MPCResult:
         """One K-MPC step: lift, solve (4.1) in condensed form, return the first input.
@@ -179,23 +194,32 @@ class KMPC(RecedingHorizon):
             ``status`` is ``FALLBACK`` (with a warning) when DAQP fails.
         """
         t0 = time.perf_counter()
-        z0 = self.lifted_state(x)
-        r = reference_window(reference, self.horizon, self.n_ref).ravel()
-        Gamma, GtQ2, H, A_qp, fz = self._matrices(z0)
-        y_free = self._Phi @ z0
-        f = fz - GtQ2 @ r
+        # fast paths for float arrays of the expected shapes; finiteness is checked once, on f
+        if self._lift is None and type(x) is np.ndarray and x.shape == self._z_shape and x.dtype == np.float64:
+            z0 = x
+        else:
+            z0 = self.lifted_state(x)
+        if type(reference) is np.ndarray and reference.shape == self._ref_shape and reference.dtype == np.float64:
+            r = reference.ravel()
+        else:
+            r = reference_window(reference, self.horizon, self.n_ref).ravel()
+        f, e_free, H, A_qp = self._linear_term(z0, r)
         if self.qp.has_rate:
-            f -= self.qp.L_prev @ self._u_prev
+            f = f - self.qp.L_prev @ self._u_prev
+        if not np.isfinite(f.sum()):
+            raise ValueError("x or reference: expected finite values (and a finite lifted state), "
+                             "received NaN or infinite entries")
         bu, bl = self._bounds(z0)
         if H is None and self._solver.needs_setup:
             H = self._H
-        U, flag, _ = self._solver.solve(H, f, A_qp, bu, bl)
+        U, flag, info = self._solver.solve(H, f, A_qp, bu, bl)
         if U is None:
-            plan = self._fallback_plan(f"DAQP exitflag {flag}")
-            U, status, msg = plan.ravel(), SolveStatus.FALLBACK, f"DAQP exitflag {flag}"
+            msg = f"DAQP exitflag {flag}"
+            U, status = self._fallback_plan(msg).ravel(), SolveStatus.FALLBACK
+            y_pred = self._predict(z0, U)
+            cost = self.qp.cost(U, y_pred[1:].ravel(), r, self._u_prev)
         else:
             status, msg = SolveStatus.OPTIMAL, ""
-        Yr = y_free + Gamma @ U
-        y_pred = np.concatenate([self.Cr @ z0, Yr]).reshape(self.horizon + 1, self.n_ref)
-        cost = self.qp.cost(U, Yr, r, self._u_prev)
+            cost = self.qp.cost_from_fval(info["fval"], e_free, self._u_prev)
+            y_pred = self._predict(z0, U)
         return self._finish(U.reshape(self.horizon, self.n_inputs), y_pred, cost, status, t0, msg)
