@@ -1,0 +1,197 @@
+"""Tests of softkoop.loads (thesis Ch. 5.1): load-aware lifting, models, estimation, observer, KL-MPC."""
+import numpy as np
+import pytest
+
+import softkoop as sk
+from softkoop.loads import (KLBMPC, KLMPC, LoadDimensionError, LoadedBilinearKoopman, LoadedLinearKoopman,
+                            LoadedNonlinearKoopman, LoadObserver, estimate_load, gamma_matrix, load_lift,
+                            load_matrices)
+from softkoop.mpc import MPCWeights
+from softkoop.trajectory import Trajectory
+
+
+class LoadedPlant:
+    """y+ = A(w) y + B u + sum_j u_j H_j(w) y + c(w): affine in [1; w], so the Ch. 5.1 models are exact."""
+
+    def __init__(self, n=2, m=2, p=2, bilinear=False, seed=0):
+        rng = np.random.default_rng(seed)
+        self.n, self.m, self.p = n, m, p
+        self.A = [0.6 * np.eye(n)] + [0.1 * rng.normal(size=(n, n)) for _ in range(p)]
+        self.B = rng.normal(size=(n, m))
+        self.c = [np.zeros(n)] + [0.2 * rng.normal(size=n) for _ in range(p)]
+        self.H = [[0.05 * rng.normal(size=(n, n)) for _ in range(p + 1)] for _ in range(m)] if bilinear else None
+        self.Ts, self.n_inputs, self.n_outputs = 0.1, m, n
+        self.w = np.zeros(p)
+
+    def step_from(self, y, u, w):
+        wt = np.concatenate([[1.0], w])
+        A = sum(a * s for a, s in zip(self.A, wt))
+        yn = A @ y + self.B @ u + sum(c * s for c, s in zip(self.c, wt))
+        if self.H is not None:
+            for j in range(self.m):
+                yn += u[j] * sum(h * s for h, s in zip(self.H[j], wt)) @ y
+        return yn
+
+    @property
+    def u_bounds(self):
+        return -np.ones(self.m), np.ones(self.m)
+
+    def reset(self, w=None):
+        if w is not None:
+            self.w = np.asarray(w, float)
+        self.y = np.zeros(self.n)
+        return self.y.copy()
+
+    def step(self, u):
+        self.y = self.step_from(self.y, np.asarray(u, float), self.w)
+        return self.y.copy()
+
+    def trajectory(self, w, T, rng):
+        u = rng.uniform(-1, 1, size=(T, self.m))
+        y = np.zeros((T, self.n))
+        for k in range(T - 1):
+            y[k + 1] = self.step_from(y[k], u[k], w)
+        return Trajectory(self.Ts * np.arange(T), y, u, np.tile(w, (T, 1)))
+
+
+def _data(plant, n_traj=6, T=80, seed=1):
+    rng = np.random.default_rng(seed)
+    return [plant.trajectory(rng.uniform(-1, 1, plant.p), T, rng) for _ in range(n_traj)]
+
+
+def test_gamma_matrix_times_augmented_load_is_the_load_lift():
+    g = np.array([1.0, 2.0, 3.0])
+    w = np.array([0.5, -2.0, 4.0])
+    expected = np.concatenate([g, g * 0.5, g * -2.0, g * 4.0])          # (5.1)
+    np.testing.assert_allclose(gamma_matrix(g, 3) @ np.concatenate([[1.0], w]), expected)
+    np.testing.assert_allclose(load_lift(g[None], w)[0], expected)
+
+
+@pytest.mark.parametrize("p", [1, 2, 3])
+def test_linear_model_recovers_a_known_load_dependence_and_its_load(p):
+    plant = LoadedPlant(p=p, seed=p)
+    model = LoadedLinearKoopman(sk.Monomials(1)).fit(_data(plant))
+    assert model.n_loads_ == p and model.n_basis_ == 3 * (p + 1) + 2
+    w = np.linspace(-0.7, 0.6, p)
+    A_true = sum(a * s for a, s in zip(plant.A, np.concatenate([[1.0], w])))
+    np.testing.assert_allclose(model.at_load(w).A_[:2, :2], A_true, atol=1e-8)
+    tr = plant.trajectory(w, 25, np.random.default_rng(9))
+    est = estimate_load(model, tr.y, tr.u[:-1])                       # (5.5-5.7)
+    np.testing.assert_allclose(est.w, w, atol=1e-8)
+    assert est.n_pairs == 24 and est.residual < 1e-8
+    free = estimate_load(model, tr.y, tr.u[:-1], pin_constant=False)  # (5.7) as printed
+    np.testing.assert_allclose(free.w, w, atol=1e-6)
+    assert free.scale == pytest.approx(1.0, abs=1e-6)
+
+
+def test_bilinear_model_recovers_a_known_load_dependence_and_its_load():
+    plant = LoadedPlant(p=2, bilinear=True, seed=4)
+    model = LoadedBilinearKoopman(sk.Monomials(1)).fit(_data(plant))
+    w = np.array([0.3, -0.8])
+    tr = plant.trajectory(w, 30, np.random.default_rng(2))
+    np.testing.assert_allclose(model.predict_trajectory(tr), tr.y, atol=1e-7)
+    np.testing.assert_allclose(estimate_load(model, tr.y, tr.u[:-1]).w, w, atol=1e-8)   # (5.11-5.12)
+
+
+def test_nonlinear_model_with_delay_recovers_its_load():
+    plant = LoadedPlant(p=2, seed=7)
+    model = LoadedNonlinearKoopman(sk.Monomials(1), n_delays=1).fit(_data(plant))
+    w = np.array([-0.4, 0.9])
+    tr = plant.trajectory(w, 30, np.random.default_rng(3))
+    LA, LB = load_matrices(model, tr.y, tr.u[:-1])                    # (5.18-5.19)
+    assert LA.shape == ((30 - 2) * 2, 3) and LB.shape == ((30 - 2) * 2,)
+    np.testing.assert_allclose(estimate_load(model, tr.y, tr.u[:-1]).w, w, atol=1e-8)
+    np.testing.assert_allclose(model.simulate(tr.y[1], tr.u[1:10], history=(tr.y[:1], tr.u[:1]), w=w),
+                               tr.y[1:11], atol=1e-8)
+
+
+def test_saved_loaded_model_gives_the_same_matrices(tmp_path):
+    plant = LoadedPlant(p=2, bilinear=True, seed=5)
+    model = LoadedBilinearKoopman(sk.Monomials(2)).fit(_data(plant))
+    back = sk.load_model(model.save(tmp_path / "m.npz"))
+    w = np.array([0.2, 0.1])
+    for a, b in zip(model.matrices(w), back.matrices(w)):
+        np.testing.assert_allclose(a, b)
+    assert back.n_loads_ == 2 and type(back) is LoadedBilinearKoopman
+
+
+def test_wrong_load_dimensions_raise_named_errors():
+    plant = LoadedPlant(p=2, seed=0)
+    data = _data(plant, n_traj=3, T=30)
+    with pytest.raises(LoadDimensionError, match="n_loads=3"):
+        LoadedLinearKoopman(sk.Monomials(1), n_loads=3).fit(data)
+    with pytest.raises(LoadDimensionError, match="pairs.w"):
+        LoadedLinearKoopman(sk.Monomials(1)).fit([Trajectory(d.t, d.y, d.u) for d in data])
+    model = LoadedLinearKoopman(sk.Monomials(1)).fit(data)
+    with pytest.raises(LoadDimensionError, match="p=2"):
+        model.at_load([1.0, 2.0, 3.0])
+    with pytest.raises(LoadDimensionError, match="w: expected the load"):
+        model.simulate(np.zeros(2), np.zeros((3, 2)))
+    with pytest.raises(LoadDimensionError, match="w0"):
+        LoadObserver(model, 5, 2, w0=[0.0])
+    with pytest.raises(ValueError, match="bounds"):
+        estimate_load(model, data[0].y, data[0].u[:-1], bounds=(1.0, 0.0))
+
+
+def test_observer_schedule_and_averaging_follow_algorithm_8():
+    plant = LoadedPlant(p=1, seed=2)
+    model = LoadedLinearKoopman(sk.Monomials(1)).fit(_data(plant))
+    tr = plant.trajectory(np.array([0.5]), 40, np.random.default_rng(0))
+    obs = LoadObserver(model, n_window=4, n_update=3, n_average=2, w0=[-1.0])
+    rng = np.random.default_rng(1)
+    out = []
+    for k in range(25):
+        y = tr.y[k] + 1e-3 * rng.normal(size=2)                       # noisy: estimates differ
+        out.append(obs.step(y, None if k == 0 else tr.u[k - 1]))
+    # k = 0 has no pair yet; then every N_e = 3 steps
+    assert obs.update_steps == [3, 6, 9, 12, 15, 18, 21, 24]
+    np.testing.assert_allclose(out[0], [-1.0])
+    np.testing.assert_allclose(out[1], out[2])
+    # estimate = mean of the new raw estimate and the previous N_r = 2 ones, held in between
+    raw = np.array([e.w for e in obs.estimates])
+    np.testing.assert_allclose(out[12], raw[1:4].mean(axis=0))
+    np.testing.assert_allclose(out[13], out[12])
+    assert [e.n_pairs for e in obs.estimates][:3] == [3, 4, 4]         # window N_w = 4 once full
+
+
+def test_estimation_converges_and_stays_bounded_under_noise():
+    plant = LoadedPlant(p=2, seed=3)
+    model = LoadedLinearKoopman(sk.Monomials(1)).fit(_data(plant))
+    w_true = np.array([0.4, -0.3])
+    tr = plant.trajectory(w_true, 400, np.random.default_rng(4))
+    noisy = sk.snapshots.add_measurement_noise(tr, 0.01, seed=5)[0]
+    obs = LoadObserver(model, n_window=30, n_update=10, n_average=20, bounds=(-0.5, 0.5))
+    for k in range(400):
+        w = obs.step(noisy.y[k], None if k == 0 else noisy.u[k - 1])
+    raw = np.array([e.w for e in obs.estimates])
+    assert np.all(raw >= -0.5) and np.all(raw <= 0.5)
+    assert np.max(np.abs(w - w_true)) < 0.05
+    first_err = np.max(np.abs(raw[0] - w_true))
+    assert np.max(np.abs(w - w_true)) < first_err or first_err < 0.05
+
+
+@pytest.mark.parametrize("cls, bilinear", [(KLMPC, False), (KLBMPC, True)])
+def test_kl_controller_uses_the_observer_estimate_and_tracks(cls, bilinear):
+    plant = LoadedPlant(p=2, bilinear=bilinear, seed=6)
+    model_cls = LoadedBilinearKoopman if bilinear else LoadedLinearKoopman
+    model = model_cls(sk.Monomials(1)).fit(_data(plant, n_traj=8, T=100))
+    w_true = np.array([0.6, -0.5])
+    obs = LoadObserver(model, n_window=10, n_update=5)
+    ctrl = cls(model, 5, MPCWeights(running=10.0, input=1e-3), observer=obs, u_bounds=plant.u_bounds)
+    ref = np.tile([0.3, -0.2], (60, 1))
+    res = sk.closed_loop.run_closed_loop(plant, ctrl, ref, reset_kwargs={"w": w_true}, progress=False)
+    np.testing.assert_allclose(ctrl.w, w_true, atol=1e-6)
+    mats = model.matrices(w_true)
+    np.testing.assert_allclose(ctrl.inner.A, mats[0], atol=1e-6)
+    assert ctrl.n_rebuilds >= 2
+    assert res.errors[-10:].max() < 1e-3
+
+
+def test_known_load_controller_needs_a_load():
+    plant = LoadedPlant(p=1, seed=1)
+    model = LoadedLinearKoopman(sk.Monomials(1)).fit(_data(plant, n_traj=3, T=30))
+    with pytest.raises(ValueError, match="w: expected the known load"):
+        KLMPC(model, 3)
+    ctrl = KLMPC(model, 3, w=[0.2])
+    ctrl.set_load([0.4])
+    np.testing.assert_allclose(ctrl.inner.A, model.matrices([0.4])[0])
