@@ -94,9 +94,10 @@ def run_linear(ctl, A, B, ref, z0, steps, bilinear_H=None):
         win = ref[np.minimum(np.arange(k + 1, k + 1 + Nh), len(ref) - 1)]
         res = ctl.step(z, win)
         times.append(res.solve_time)
-        z = A @ z + B @ res.u
+        z_next = A @ z + B @ res.u
         if bilinear_H is not None:
-            z = z + np.einsum("jik,k->i", bilinear_H, z) * 0 + np.einsum("j,jik,k->i", res.u, bilinear_H, z)
+            z_next += np.einsum("j,jik,k->i", res.u, bilinear_H, z)
+        z = z_next
     return np.array(times)
 
 

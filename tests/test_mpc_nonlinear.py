@@ -113,3 +113,17 @@ def test_local_linearization_feedback():
         KNMPCLL(f, NX, plan, NH, W, track="both")
     with pytest.raises(ValueError, match="plan: expected x"):
         KNMPCLL(f, NX, OpenLoopPlan(plan.x[:, :2], plan.u), NH, W)
+
+
+def test_failed_sqp_step_is_retried_with_ipopt():
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 1)
+    f = ca.Function("pend", [x, u], [ca.vertcat(x[0] + 0.1 * x[1], x[1] - 0.1 * ca.sin(x[0]) + 0.1 * u[0])])
+    kw = dict(output_selection=[0], u_bounds=(-1.0, 1.0))
+    W1 = MPCWeights(running=10.0, input=0.01)
+    quick = KNMPC.from_function(f, 2, 8, W1, solver="sqpmethod", max_iter=1, **kw)
+    full = KNMPC.from_function(f, 2, 8, W1, solver="ipopt", **kw)
+    a, b = quick.step(np.zeros(2), np.full(1, 2.0)), full.step(np.zeros(2), np.full(1, 2.0))
+    assert a.status is SolveStatus.OPTIMAL and "retried with ipopt" in a.message
+    np.testing.assert_allclose(a.u_plan, b.u_plan, atol=1e-6)
+    with pytest.raises(ValueError, match="retry_solver: expected 'ipopt', 'sqpmethod' or None"):
+        KNMPC.from_function(f, 2, 8, W1, retry_solver="snopt", **kw)

@@ -8,11 +8,13 @@ to step; the previous solution and its multipliers, shifted by one step, warm-st
 Derivatives, including the exact Hessian of the Lagrangian, come from CasADi's algorithmic
 differentiation of the expanded (SX) graph.
 
-The default solver is IPOPT. CasADi's ``sqpmethod`` with its ``qrqp`` QP solver is available
-(``solver="sqpmethod"``) and is faster per iteration, but on the 3-link arm task with the exact
-Hessian of a degree-3 monomial model its line search stalled ("Search_Direction_Becomes_Too_Small")
-or hit the iteration limit on 10-50 % of the steps, whereas warm-started IPOPT converged on all of
-them (about 7 iterations a step).
+The default solver is CasADi's ``sqpmethod`` with its ``qrqp`` active-set QP solver and the exact
+Hessian (about 3 iterations a step on the 3-link arm task). When it fails (its line search stalls or
+it reaches ``max_iter``), the same warm-started problem is handed to IPOPT (``retry_solver``), which
+converged on every step we tried; only if that fails too does the controller fall back to the
+shifted previous plan. On a badly conditioned model (the arm's monomial model fitted on noise-free
+outputs, which lie on a manifold) sqpmethod failed on 10-50 % of the steps; with the 1 mm output
+noise of Chapter 3.2 on 1 step in 300. ``solver="ipopt"`` uses IPOPT throughout.
 
 For a continuous-time model ``ydot = F(y, u)`` (4.6) the inputs are held over each period ``Ts``
 (zero-order hold, the way the plant receives them) and each shooting interval is integrated with
@@ -71,10 +73,12 @@ class KNMPC(RecedingHorizon):
     weights : MPCWeights
     output_selection, u_bounds, constraints
         As :class:`softkoop.mpc.KMPC` (constraints act on ``y = x[:n]``).
-    solver : {"ipopt", "sqpmethod"}
+    solver : {"sqpmethod", "ipopt"}
         CasADi NLP solver (see the module docstring).
     max_iter : int
-        Iteration cap of the solver per step.
+        Iteration cap of ``solver`` per step.
+    retry_solver : {"ipopt", "sqpmethod", None}
+        Solver tried on the same problem when ``solver`` fails (100 iterations at most).
     solver_options : dict or None
         Extra options merged into the CasADi solver options.
     rk_steps : int
@@ -83,7 +87,7 @@ class KNMPC(RecedingHorizon):
 
     def __init__(self, model: Any, horizon: int, weights: MPCWeights = MPCWeights(), *,
                  output_selection: Any = None, u_bounds: Any = None, constraints: Any = None,
-                 solver: str = "ipopt", max_iter: int = 100,
+                 solver: str = "sqpmethod", max_iter: int = 20, retry_solver: str | None = "ipopt",
                  solver_options: dict | None = None, rk_steps: int = 4) -> None:
         if hasattr(model, "casadi_step"):
             F, d = model.casadi_step(), int(getattr(model, "n_delays", 0))
@@ -96,7 +100,8 @@ class KNMPC(RecedingHorizon):
                             f"received {type(model).__name__}")
         self._setup(F, model.n_outputs_, horizon, weights, n_delays=d, Ts=getattr(model, "Ts", None),
                     output_selection=output_selection, u_bounds=u_bounds, constraints=constraints,
-                    solver=solver, max_iter=max_iter, solver_options=solver_options)
+                    solver=solver, max_iter=max_iter, retry_solver=retry_solver,
+                    solver_options=solver_options)
 
     @classmethod
     def from_function(cls, step: ca.Function, n_outputs: int, horizon: int,
@@ -118,8 +123,8 @@ class KNMPC(RecedingHorizon):
 
     # -- construction -------------------------------------------------------------------------
     def _setup(self, F: ca.Function, n: int, horizon: int, weights: MPCWeights, *, n_delays: int,
-               Ts, output_selection=None, u_bounds=None, constraints=None, solver="ipopt",
-               max_iter=100, solver_options=None) -> None:
+               Ts, output_selection=None, u_bounds=None, constraints=None, solver="sqpmethod",
+               max_iter=20, retry_solver="ipopt", solver_options=None) -> None:
         n_x, m = F.size1_in(0), F.size1_in(1)
         if F.n_in() != 2 or F.n_out() != 1 or F.size1_out(0) != n_x:
             raise ValueError(f"step: expected a Function (x ({n_x},), u ({m},)) -> x+ ({n_x},), received "
@@ -168,14 +173,13 @@ class KNMPC(RecedingHorizon):
         w = ca.vertcat(ca.vec(X), ca.vec(U))
         P = ca.vertcat(x0, ca.vec(Ref), u_prev)
         nlp = {"x": w, "p": P, "f": J, "g": ca.vertcat(*g)}
-        opts = dict(_SQP_DEFAULTS if solver == "sqpmethod" else _IPOPT_DEFAULTS)
-        opts.update({"expand": True, "error_on_fail": False})
-        if solver == "sqpmethod":
-            opts["max_iter"] = check_int("max_iter", max_iter, 1)
-        else:
-            opts["ipopt.max_iter"] = check_int("max_iter", max_iter, 1)
-        opts.update(solver_options or {})
-        self._nlp = ca.nlpsol("knmpc", solver, nlp, opts)
+        self._nlp = _make_nlpsol(nlp, solver, check_int("max_iter", max_iter, 1), solver_options)
+        self._retry = None
+        if retry_solver is not None and retry_solver != solver:
+            if retry_solver not in ("sqpmethod", "ipopt"):
+                raise ValueError(f"retry_solver: expected 'ipopt', 'sqpmethod' or None, received {retry_solver!r}")
+            self._retry = _make_nlpsol(nlp, retry_solver, 100, None)
+        self.retry_solver = None if self._retry is None else retry_solver
         self._lbg, self._ubg = np.concatenate(lbg), np.concatenate(ubg)
         nX, nU = n_x * (Nh + 1), m * Nh
         self._nX, self._nU = nX, nU
@@ -241,10 +245,15 @@ class KNMPC(RecedingHorizon):
             args["lam_x0"], args["lam_g0"] = self._shifted_multipliers()
         sol = self._nlp(**args)
         stats = self._nlp.stats()
+        msg = ""
+        if not stats["success"] and self._retry is not None:
+            msg = f"{self.solver_name}: {stats.get('return_status', 'failed')}; retried with {self.retry_solver}"
+            sol = self._retry(**args)
+            stats = self._retry.stats()
         w = np.asarray(sol["x"]).ravel()
-        status, msg = SolveStatus.OPTIMAL, ""
+        status = SolveStatus.OPTIMAL
         if not stats["success"]:
-            msg = str(stats.get("return_status", "failed"))
+            msg = (msg + ": " if msg else "") + str(stats.get("return_status", "failed"))
             g = np.asarray(sol["g"]).ravel()
             viol = max(np.max(self._lbg - g, initial=0.0), np.max(g - self._ubg, initial=0.0))
             if np.all(np.isfinite(w)) and viol < 1e-6 and "iter" in msg.lower():
@@ -303,6 +312,15 @@ class KNMPC(RecedingHorizon):
             X[k + 1] = np.asarray(self.F(X[k], res.u)).ravel()
         self.reset()
         return OpenLoopPlan(X, Uk, total)
+
+
+def _make_nlpsol(nlp: dict, solver: str, max_iter: int, extra: dict | None) -> ca.Function:
+    """A CasADi NLP solver object, quiet, on the expanded (SX) graph, never raising on failure."""
+    opts = dict(_SQP_DEFAULTS if solver == "sqpmethod" else _IPOPT_DEFAULTS)
+    opts.update({"expand": True, "error_on_fail": False})
+    opts["max_iter" if solver == "sqpmethod" else "ipopt.max_iter"] = max_iter
+    opts.update(extra or {})
+    return ca.nlpsol("knmpc", solver, nlp, opts)
 
 
 def _psd_root(W: np.ndarray) -> np.ndarray:
