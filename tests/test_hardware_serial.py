@@ -16,6 +16,11 @@ from softkoop.hardware.protocol import (ACK, CMD_SET, FrameParser, counts_to_vol
 CAL = PressureCalibration.enfield(3)
 
 
+def ever_held(fw, volts):
+    """Did the firmware's outputs ever equal ``volts``? (robust to its 150 ms watchdog on a loaded machine)"""
+    return any(np.allclose(counts_to_volts(c), volts, atol=1e-3) for _, c in fw.events)
+
+
 @pytest.fixture
 def firmware():
     fw = FakeFirmware(3).start()
@@ -87,7 +92,7 @@ def test_missing_or_corrupted_acks_are_reported(regulator, firmware, fault):
         firmware.silent = True
     ack = regulator.write(np.array([2.0, 2.0, 2.0]), 5)
     assert not ack.ok and ack.status == "timeout"
-    assert np.allclose(firmware.outputs_volts(), 2.0, atol=1e-3)   # the frame itself arrived
+    assert ever_held(firmware, 2.0)                               # the frame itself arrived
     firmware.silent = False
     assert regulator.write(np.array([3.0, 3.0, 3.0]), 6).ok
 
@@ -104,7 +109,7 @@ def test_a_frame_with_a_crc_error_is_dropped_by_the_firmware(firmware):
         replies = FrameParser().feed(ser.read(4096))
     assert [f.seq for f in replies] == [1]                      # no ack for the bad frame
     assert firmware.parser.crc_errors == 1
-    assert np.allclose(firmware.outputs_volts(), 4.0, atol=1e-3)  # it was not applied
+    assert ever_held(firmware, 4.0) and not ever_held(firmware, 9.0)   # it was not applied
 
 
 @pytest.mark.timeout(30)
@@ -117,7 +122,7 @@ def test_host_silence_zeroes_the_outputs_after_150_ms(regulator, firmware):
     assert t_zero - t_last >= 0.150
     assert np.all(firmware.outputs_volts() == 0)
     ack = regulator.write(np.array([1.0, 1.0, 1.0]), 2)
-    assert ack.ok and ack.status != "ok"          # the next ack says the watchdog fired
+    assert ack.ok and ack.status == "watchdog"    # the next ack says the watchdog fired
 
 
 @pytest.mark.timeout(30)

@@ -66,7 +66,8 @@ class Ack:
     volts : ndarray, shape (m,)
         What the device reports it applied (after its own quantization), V.
     status : str
-        ``"ok"`` or the reason it failed (``"timeout"``, ``"crc"``, ``"seq"``, ...).
+        ``"ok"``; ``"watchdog"`` (applied, but the device's own watchdog zeroed the outputs since
+        the previous acknowledgement); or why it failed (``"timeout"``, ``"status=0x.."``).
     """
 
     seq: int

@@ -95,7 +95,8 @@ class LoopStatus(enum.Enum):
 class LoopReport:
     """Summary of one :meth:`ControlLoop.run`.
 
-    ``lateness`` and ``solve_times`` are per tick (s); ``faults`` counts every fault bit seen;
+    ``lateness`` (wake-up time minus the tick's original deadline, before any skip) and
+    ``solve_times`` are per tick (s); ``faults`` counts every fault bit seen;
     ``fault`` is what stopped the loop (``Fault.NONE`` if it completed).
     """
 
@@ -329,9 +330,8 @@ class ControlLoop:
                     consec_miss += 1
                     skipped = int(late // T)
                     skipped_total += skipped
-                    k += skipped
+                    k += skipped                    # `late` stays relative to the missed deadline
                     deadline = t0 + k * T
-                    late = now - deadline
                 else:
                     consec_miss = 0
                 self.watchdog.beat()
@@ -364,6 +364,8 @@ class ControlLoop:
                                 ack = self.output.write(applied, self.seq)
                                 if ack.ok and ack.seq == self.seq:
                                     consec_noack = 0
+                                    if ack.status == "watchdog":
+                                        fault |= Fault.DEVICE_WATCHDOG
                                 else:
                                     fault |= Fault.NO_ACK
                                     consec_noack += 1

@@ -36,6 +36,7 @@ class Fault(enum.IntFlag):
     WATCHDOG = 2048
     TOO_MANY_MISSES = 4096
     INTERRUPTED = 8192
+    DEVICE_WATCHDOG = 16384   # the device reports its own watchdog zeroed the outputs since the last ack
 
 
 @dataclass(frozen=True)

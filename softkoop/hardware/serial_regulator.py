@@ -16,7 +16,8 @@ import serial
 
 from .._validation import check_positive
 from .interfaces import Ack, PressureCalibration
-from .protocol import ACK, STATUS_OK, FrameParser, counts_to_volts, encode_command, encode_zero, volts_to_counts
+from .protocol import (ACK, STATUS_BAD_LENGTH, STATUS_OK, STATUS_WATCHDOG_FIRED, FrameParser, counts_to_volts,
+                       encode_command, encode_zero, volts_to_counts)
 
 __all__ = ["SerialRegulator"]
 
@@ -73,9 +74,10 @@ class SerialRegulator:
             data = ser.read(max(1, ser.in_waiting))
             for f in self._parser.feed(data):
                 if f.kind == ACK and f.seq == (seq & 0xFFFF):
-                    ok = f.status & 0x02 == 0
-                    return Ack(int(seq), ok, counts_to_volts(f.counts, self.full_scale),
-                               "ok" if f.status == STATUS_OK else f"status=0x{f.status:02x}")
+                    ok = f.status & STATUS_BAD_LENGTH == 0
+                    text = "ok" if f.status == STATUS_OK else "watchdog" if f.status == STATUS_WATCHDOG_FIRED \
+                        else f"status=0x{f.status:02x}"
+                    return Ack(int(seq), ok, counts_to_volts(f.counts, self.full_scale), text)
         self.acks_missing += 1
         return Ack(-1, False, np.zeros(0), "timeout")
 
