@@ -332,3 +332,18 @@ def test_dropped_samples_are_ridden_through(tmp_path):
     assert rep.status is LoopStatus.COMPLETED
     assert np.sum(gaps == 0) > 20                 # ticks that saw no new sample
     assert np.allclose(rig.plant.y, 0.3, atol=0.03)
+
+
+def test_loop_arguments_are_checked():
+    with pytest.raises(ValueError, match="settings.max_age"):
+        make(settings=LoopSettings(max_age=0.0))
+    with pytest.raises(TypeError, match="settings.max_missing_acks"):
+        make(settings=LoopSettings(max_missing_acks=1.5))
+    rig = SimRig(TinyPlant(), FakeClock())
+    with pytest.raises(ValueError, match="rate"):
+        ControlLoop(-1.0, rig.output, rig.source, PController())
+    loop, _, _ = make()
+    with pytest.raises(RuntimeError, match="context manager"):
+        loop.run(n_ticks=3)
+    with loop, pytest.raises(ValueError, match="n_ticks"):
+        loop.run()

@@ -168,7 +168,10 @@ class ControlLoop:
         self.clock = MonotonicClock() if clock is None else clock
         self.settings = LoopSettings() if settings is None else settings
         s = self.settings
-        check_int("settings.max_consecutive_misses", s.max_consecutive_misses, 1)
+        for name in ("max_consecutive_misses", "max_bad_measurements", "max_missing_acks"):
+            check_int(f"settings.{name}", getattr(s, name), 1)
+        for name in ("miss_tolerance", "max_age", "solve_budget", "heartbeat_timeout", "startup_timeout"):
+            check_positive(f"settings.{name}", getattr(s, name))
         self.safety = SafetyFilter.from_calibration(output.calibration, s.max_slew) if safety is None else safety
         self.m = self.safety.n_channels
         self.horizon = int(s.horizon or getattr(controller, "horizon", 1) or 1)

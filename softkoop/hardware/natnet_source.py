@@ -17,14 +17,17 @@ import struct
 import time
 
 import numpy as np
-from natnet import DataFrame, PacketBuffer, ServerInfo, Version
+from natnet import DataFrame, NatNetClient, PacketBuffer, ServerInfo, Version
 
 from .._validation import check_positive
-from .fake_natnet import NAT_CONNECT, NAT_DISCONNECT, NAT_FRAMEOFDATA, NAT_KEEPALIVE, NAT_SERVERINFO
 from .interfaces import HardwareFault
 from .stream import DatagramPoseSource, MalformedPacket
 
 __all__ = ["NatNetSource"]
+
+NAT_CONNECT, NAT_SERVERINFO = NatNetClient.NAT_CONNECT, NatNetClient.NAT_SERVERINFO
+NAT_FRAMEOFDATA, NAT_DISCONNECT = NatNetClient.NAT_FRAMEOFDATA, NatNetClient.NAT_DISCONNECT
+NAT_KEEPALIVE = NatNetClient.NAT_KEEPALIVE
 
 
 def _request(message_id: int, text: str = "") -> bytes:
