@@ -30,7 +30,7 @@ def main() -> None:
     ref = arm.simulate(u, alpha0=alpha0).y
 
     rows = []
-    for method, rtol, atol in [("cvodes", 1e-7, 1e-9), ("cvodes", 1e-8, 1e-10), ("cvodes", 1e-6, 1e-8),
+    for method, rtol, atol in [("cvodes", 1e-6, 1e-8), ("cvodes", 1e-7, 1e-9), ("cvodes", 1e-8, 1e-10),
                                ("LSODA", 1e-8, 1e-10), ("Radau", 1e-8, 1e-10), ("BDF", 1e-8, 1e-10)]:
         plant = ThreeLinkArm(method=method, rtol=rtol, atol=atol)
         n = n_fast if method == "cvodes" else n_slow
@@ -43,15 +43,23 @@ def main() -> None:
     for name, n, ms, err in rows:
         print(f"{name:34s} {n:6d} {ms:12.3f} {err:13.2e}")
 
-    plant = ThreeLinkArm()
-    n_trials, duration = (4, 30.0) if args.quick else (20, 30.0)
-    t0, c0 = time.perf_counter(), time.process_time()
-    data = collect(plant, gen, n_trials=n_trials, duration=duration, seed=0, progress=False)
-    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    n = sum(len(d) for d in data)
-    print(f"\ncollect(ThreeLinkArm(), RampAndHold(ramp 1 s, hold 1 s), n_trials={n_trials}, "
-          f"duration={duration:g}): {n} samples in {wall:.2f} s wall, {cpu:.2f} s CPU")
-
+    # the Chapter 3.2 dataset: 12,000 samples (thesis Sec. 3.2), inputs as in its notebook
+    gen = RampAndHold(lo, hi, arm.Ts, ramp_time=1.0, hold_time=(0.0, 1.0), stagger=1.0 / 3)
+    n_trials, duration = (4, 20.0) if args.quick else (30, 20.0)
+    print(f"\ncollect(ThreeLinkArm(), RampAndHold(ramp 1 s, hold U(0, 1) s, stagger 1/3 s), "
+          f"n_trials={n_trials}, duration={duration:g} s)")
+    print(f"{'batch_size':>10s} {'samples':>8s} {'wall s':>8s} {'CPU s':>8s}")
+    results = {}
+    for batch_size in (1, 16):
+        plant = ThreeLinkArm()
+        t0, c0 = time.perf_counter(), time.process_time()
+        data = collect(plant, gen, n_trials=n_trials, duration=duration, seed=0, progress=False,
+                       batch_size=batch_size)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        results[batch_size] = data
+        print(f"{batch_size:10d} {sum(len(d) for d in data):8d} {wall:8.2f} {cpu:8.2f}")
+    diff = max(np.abs(a.y - b.y).max() for a, b in zip(results[1], results[16]))
+    print(f"largest |y(batch 16) - y(batch 1)|: {diff:.1e} m")
 
 if __name__ == "__main__":
     main()

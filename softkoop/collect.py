@@ -7,6 +7,9 @@ when they exist:
   condition (used when ``randomize_initial=True``);
 * ``plant.simulate(u, **reset_kwargs) -> Trajectory``: a whole-trajectory path that resets the
   plant with ``reset_kwargs`` first (used instead of a Python loop over ``plant.step`` when present);
+* ``plant.simulate_batch(u (K, T, m), w=None | (K, p), **stacked_reset_kwargs) -> list[Trajectory]``:
+  several trials at once (used for groups of up to ``batch_size`` trials when present; the reset
+  keyword arguments of the group are stacked along a new first axis);
 * ``plant.set_load(w)``: called before a trial when a load is given.
 
 The load is recorded in ``Trajectory.w`` as the plant's ``simulate`` reports it, else from a ``w``
@@ -57,7 +60,7 @@ def run_trial(plant, u, reset_kwargs: dict | None = None) -> Trajectory:
 
 def collect(plant, inputs: "InputSource | np.ndarray", *, n_trials: int = 1, duration: float | None = None,
             seed: "int | np.random.Generator | None" = None, randomize_initial: bool = True,
-            progress: bool = True, w=None) -> list[Trajectory]:
+            progress: bool = True, w=None, batch_size: int = 16) -> list[Trajectory]:
     """Run ``n_trials`` trials of ``plant`` and return their trajectories.
 
     Parameters
@@ -84,6 +87,9 @@ def collect(plant, inputs: "InputSource | np.ndarray", *, n_trials: int = 1, dur
         Load for every trial or one row per trial, applied with ``plant.set_load`` before the trial
         (e.g. ``[tip mass kg, gravity angle rad]`` for the 3-link arm, thesis Sec. 5.2.1);
         ``None`` keeps the plant's current load.
+    batch_size : int, default 16
+        Trials simulated together when the plant has ``simulate_batch`` (1: one at a time). The
+        random draws do not depend on it; the outputs agree to the integration tolerance.
 
     Returns
     -------
@@ -121,16 +127,30 @@ def collect(plant, inputs: "InputSource | np.ndarray", *, n_trials: int = 1, dur
     if randomize_initial and sampler is None:
         log.debug("%s has no sample_initial hook; trials start from reset() defaults", type(plant).__name__)
 
-    trajs = []
-    for trial in tqdm(range(n_trials), desc="collect", disable=not progress):
-        u = fixed_u if fixed_u is not None else np.asarray(inputs(rng, n_samples), dtype=float)
-        u = as_matrix("inputs(rng, T)", u, plant.n_inputs, n_samples)
-        kwargs = dict(sampler(rng)) if sampler is not None else {}
-        if loads is not None:
-            plant.set_load(loads[trial])
-        traj = run_trial(plant, u, kwargs)
-        if traj.w is None and loads is not None:
-            traj = Trajectory(traj.t, traj.y, traj.u, np.tile(loads[trial], (n_samples, 1)), traj.meta)
-        traj.meta["trial"] = trial
-        trajs.append(traj)
+    batch_size = check_int("batch_size", batch_size, 1)
+    batched = batch_size > 1 and callable(getattr(plant, "simulate_batch", None))
+    group = batch_size if batched else 1
+    trajs: list[Trajectory] = []
+    with tqdm(total=n_trials, desc="collect", unit="trial", disable=not progress) as bar:
+        for start in range(0, n_trials, group):
+            trials = range(start, min(start + group, n_trials))
+            us, inits = [], []
+            for _ in trials:      # same draws, in the same order, whatever the grouping
+                u = fixed_u if fixed_u is not None else np.asarray(inputs(rng, n_samples), dtype=float)
+                us.append(as_matrix("inputs(rng, T)", u, plant.n_inputs, n_samples))
+                inits.append(dict(sampler(rng)) if sampler is not None else {})
+            if batched:
+                stacked = {key: np.stack([np.asarray(d[key]) for d in inits]) for key in inits[0]}
+                chunk = plant.simulate_batch(np.stack(us), w=None if loads is None else loads[list(trials)],
+                                             **stacked)
+            else:
+                if loads is not None:
+                    plant.set_load(loads[start])
+                chunk = [run_trial(plant, us[0], inits[0])]
+            for trial, traj in zip(trials, chunk):
+                if traj.w is None and loads is not None:
+                    traj = Trajectory(traj.t, traj.y, traj.u, np.tile(loads[trial], (n_samples, 1)), traj.meta)
+                traj.meta["trial"] = trial
+                trajs.append(traj)
+            bar.update(len(trials))
     return trajs

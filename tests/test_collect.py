@@ -81,6 +81,19 @@ def test_replay_matches_plant_simulation(arm, gen):
     np.testing.assert_array_equal(again.y, d.y)
 
 
+def test_batched_and_sequential_collection_agree(arm, gen):
+    kw = dict(n_trials=5, duration=1.5, seed=11, w=np.c_[np.linspace(0, 1, 5), np.linspace(-1, 1, 5)],
+              progress=False)
+    one = collect(arm, gen, batch_size=1, **kw)
+    grouped = collect(arm, gen, batch_size=2, **kw)            # groups of 2, 2, 1
+    for a, b in zip(one, grouped):
+        np.testing.assert_array_equal(a.u, b.u)                 # same random draws
+        np.testing.assert_array_equal(a.y[0], b.y[0])           # same initial conditions
+        np.testing.assert_array_equal(a.w, b.w)
+        np.testing.assert_allclose(a.y, b.y, atol=1e-5)           # integration tolerance
+    assert [d.meta["trial"] for d in grouped] == list(range(5))
+
+
 def test_loads_per_trial_are_applied_and_recorded(arm, gen):
     loads = np.array([[0.0, 0.0], [1.0, np.pi / 3]])
     data = collect(arm, gen, n_trials=2, duration=1.0, seed=1, w=loads, randomize_initial=False, progress=False)
@@ -131,9 +144,11 @@ def test_bad_arguments_raise_named_errors(arm, gen):
         collect(arm, gen, n_trials=0, duration=1.0, progress=False)
     with pytest.raises(ValueError, match=r"w: expected shape \(p,\) or \(2, p\)"):
         collect(arm, gen, n_trials=2, duration=1.0, w=np.zeros((3, 2)), progress=False)
-    with pytest.raises(ValueError, match="w: expected a tip mass"):
+    with pytest.raises(ValueError, match=r"w\[0\]: expected a tip mass"):
         collect(arm, gen, n_trials=1, duration=1.0, w=[-1.0, 0.0], progress=False)
     with pytest.raises(ValueError, match="has no set_load"):
         collect(FirstOrderLag(), np.zeros((5, 2)), w=[1.0], progress=False)
     with pytest.raises(TypeError, match="seed"):
         collect(arm, gen, duration=1.0, seed=1.5, progress=False)
+    with pytest.raises(ValueError, match="batch_size"):
+        collect(arm, gen, duration=1.0, batch_size=0, progress=False)

@@ -241,6 +241,30 @@ def test_cvodes_matches_solve_ivp_and_step_matches_simulate():
     np.testing.assert_allclose(y_step, y_cv, atol=1e-12)
 
 
+def test_simulate_batch_matches_one_at_a_time():
+    rng = np.random.default_rng(9)
+    K = 3
+    u = rng.uniform(-1.5, 1.5, (K, 40, 3))
+    a0 = rng.uniform(-0.5, 0.5, (K, 3))
+    loads = np.array([[0.0, 0.0], [1.0, 0.5], [0.3, -1.0]])
+    arm = ThreeLinkArm()
+    batch = arm.simulate_batch(u, alpha0=a0, w=loads)
+    np.testing.assert_allclose(arm.w, loads[-1])
+    final = np.concatenate(arm.state)
+    for k in range(K):
+        one = arm.simulate(u[k], alpha0=a0[k], w=loads[k])
+        np.testing.assert_allclose(batch[k].y, one.y, atol=1e-5)   # integration tolerance
+        np.testing.assert_allclose(batch[k].w, one.w)
+        np.testing.assert_array_equal(batch[k].u, u[k])
+    np.testing.assert_allclose(final, np.concatenate(arm.state), atol=1e-5)   # last trial's end
+    with pytest.raises(ValueError, match=r"u: expected shape \(\?, \?, 3\)"):
+        arm.simulate_batch(u[0])
+    with pytest.raises(ValueError, match=r"w: expected shape \(2,\) or \(3, 2\)"):
+        arm.simulate_batch(u, w=loads[:2])
+    with pytest.raises(ValueError, match=r"alpha0: expected shape \(3, 3\)"):
+        arm.simulate_batch(u, alpha0=a0[:2])
+
+
 def test_simulate_returns_trajectory_and_is_deterministic():
     arm = ThreeLinkArm(w=(0.2, 0.1))
     u = np.random.default_rng(8).uniform(-1, 1, (30, 3))

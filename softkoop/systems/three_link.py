@@ -33,8 +33,9 @@ Integration
 The joints are stiff: with the default damping the fast modes sit near ``-d / i`` ~ -1500 1/s
 while the servo acts on ``ku / d`` ~ 1 s. Each sampling interval (zero-order hold on ``u``) is
 integrated by SUNDIALS CVODES (variable-order BDF, Newton with the exact Jacobian from CasADi's
-automatic differentiation) at ``rtol = 1e-7``, ``atol = 1e-9`` by default; :meth:`ThreeLinkArm.simulate`
-runs the whole input sequence in one C-level loop (``mapaccum``). ``scipy.integrate.solve_ivp``
+automatic differentiation) at ``rtol = 1e-6``, ``atol = 1e-8`` by default; :meth:`ThreeLinkArm.simulate`
+runs the whole input sequence in one C-level loop (``mapaccum``) and
+:meth:`ThreeLinkArm.simulate_batch` several trials as one stacked system. ``scipy.integrate.solve_ivp``
 (``method='Radau'``, ``'LSODA'``...) is available as an independent reference, 50-200x slower;
 ``benchmarks/bench_three_link.py`` prints the speed and accuracy of each choice.
 
@@ -191,9 +192,11 @@ class ThreeLinkArm:
         passed as ``method`` to ``scipy.integrate.solve_ivp`` (``'Radau'``, ``'LSODA'``, ``'BDF'``,
         ``'RK45'``...), 50-200x slower (explicit ``RK45`` slower still, the joints being stiff);
         use it as an independent reference.
-    rtol, atol : float, default 1e-7, 1e-9
+    rtol, atol : float, default 1e-6, 1e-8
         Relative and absolute tolerances for each sampling interval. At the defaults the link
-        ends of a 30 s ramp-and-hold trial stay within about 3e-6 m of a 1e-12 solution.
+        ends of a 30 s ramp-and-hold trial stay within about 6e-6 m of a 1e-12 solution with
+        :meth:`simulate` (0.46 ms CPU per sample) and within about 5e-8 m with
+        :meth:`simulate_batch` (0.43 ms per sample for 16 trials together).
 
     Attributes
     ----------
@@ -209,7 +212,7 @@ class ThreeLinkArm:
     n_inputs: int = N_LINKS
 
     def __init__(self, params: ThreeLinkParams | None = None, *, w=(0.0, 0.0), method: str = "cvodes",
-                 rtol: float = 1e-7, atol: float = 1e-9) -> None:
+                 rtol: float = 1e-6, atol: float = 1e-8) -> None:
         if params is None:
             params = ThreeLinkParams()
         if not isinstance(params, ThreeLinkParams):
@@ -229,6 +232,8 @@ class ThreeLinkArm:
             xs, ps = ca.MX.sym("x", 2 * N_LINKS), ca.MX.sym("p", N_LINKS + 2)
             self._step_fn = ca.Function("step", [xs, ps], [integ(x0=xs, p=ps)["xf"]])
         self._rolls: dict[int, ca.Function] = {}
+        self._steps_batch: dict[int, ca.Function] = {}
+        self._rolls_batch: dict[tuple[int, int], ca.Function] = {}
         self._w = np.zeros(2)
         self.set_load(w)
         self._x = np.zeros(2 * N_LINKS)
@@ -345,6 +350,76 @@ class ThreeLinkArm:
                 y[k + 1] = self.step(u[k])
         t = self.Ts * np.arange(n)
         return Trajectory(t, y, u, np.tile(self._w, (n, 1)))
+
+    def simulate_batch(self, u, alpha0=None, alphadot0=None, w=None) -> list[Trajectory]:
+        """Simulate ``K`` independent trials together: one CVODES run on the stacked ``6 K`` states.
+
+        About 1.7x faster than ``K`` calls of :meth:`simulate` (the solver's per-step overhead is
+        shared). The trials share the step-size sequence, so each is integrated at least as finely
+        as alone; the results agree with :meth:`simulate` to the integration tolerance (not bit for
+        bit) and depend slightly on which trials are batched together.
+
+        Parameters
+        ----------
+        u : array_like, shape (K, T, 3)
+            Input sequences (zero-order hold), one per trial.
+        alpha0, alphadot0 : array_like, shape (K, 3), optional
+            Initial joint angles (rad) and velocities (rad/s); zero by default.
+        w : array_like, shape (2,) or (K, 2), optional
+            Load for all trials or per trial; the current load by default.
+
+        Returns
+        -------
+        list of Trajectory
+            As :meth:`simulate` would return them. The plant is left in the last trial's final
+            state and load.
+        """
+        u = as_array("u", u, (None, None, N_LINKS))
+        K, n = u.shape[:2]
+        if K < 1 or n < 2:
+            raise ValueError(f"u: expected at least 1 trial of at least 2 samples, received shape {u.shape}")
+        a0 = np.zeros((K, N_LINKS)) if alpha0 is None else as_array("alpha0", alpha0, (K, N_LINKS))
+        ad0 = np.zeros((K, N_LINKS)) if alphadot0 is None else as_array("alphadot0", alphadot0, (K, N_LINKS))
+        if w is None:
+            loads = np.tile(self._w, (K, 1))
+        else:
+            loads = as_array("w", w)
+            loads = np.tile(loads, (K, 1)) if loads.ndim == 1 else loads
+            if loads.shape != (K, 2):
+                raise ValueError(f"w: expected shape (2,) or ({K}, 2), received {np.shape(w)}")
+            for k in range(K):
+                _check_load(f"w[{k}]", loads[k])
+        if self.method != "cvodes":
+            return [self.simulate(u[k], a0[k], ad0[k], loads[k]) for k in range(K)]
+        roll = self._batch_roll(K, n - 1)
+        x0 = np.concatenate([a0, ad0], axis=1).ravel()                       # trial-major (6K,)
+        p = np.concatenate([u[:, :-1], np.repeat(loads[:, None, :], n - 1, axis=1)], axis=2)
+        try:
+            xs = np.asarray(roll(x0, p.transpose(0, 2, 1).reshape(K * (N_LINKS + 2), n - 1)))
+        except RuntimeError as exc:
+            raise RuntimeError("ThreeLinkArm.simulate_batch: CVODES failed; try method='Radau'") from exc
+        xs = xs.reshape(K, 2 * N_LINKS, n - 1)
+        if not np.all(np.isfinite(xs)):
+            raise RuntimeError("ThreeLinkArm.simulate_batch: integration diverged")
+        alpha = np.concatenate([a0[:, :, None], xs[:, :N_LINKS]], axis=2).transpose(0, 2, 1)   # K, T, 3
+        y = self.output(alpha)
+        self._x, self._w = xs[-1, :, -1].copy(), loads[-1].copy()
+        t = self.Ts * np.arange(n)
+        return [Trajectory(t, y[k], u[k], np.tile(loads[k], (n, 1))) for k in range(K)]
+
+    def _batch_roll(self, K: int, n_steps: int) -> ca.Function:
+        key = (K, n_steps)
+        if key not in self._rolls_batch:
+            if K not in self._steps_batch:
+                xs, ps = ca.SX.sym("x", 2 * N_LINKS, K), ca.SX.sym("p", N_LINKS + 2, K)
+                ode = self._model["rhs"].map(K)(xs, ps[:N_LINKS, :], ps[N_LINKS:, :])
+                dae = {"x": ca.vec(xs), "p": ca.vec(ps), "ode": ca.vec(ode)}
+                integ = ca.integrator("three_link_batch", "cvodes", dae, 0.0, self.Ts,
+                                      {"abstol": self.atol, "reltol": self.rtol})
+                x, p = ca.MX.sym("x", 2 * N_LINKS * K), ca.MX.sym("p", (N_LINKS + 2) * K)
+                self._steps_batch[K] = ca.Function("step_batch", [x, p], [integ(x0=x, p=p)["xf"]])
+            self._rolls_batch[key] = self._steps_batch[K].mapaccum("roll_batch", n_steps)
+        return self._rolls_batch[key]
 
     # ------------------------------------------------------------------ model
     def output(self, alpha) -> np.ndarray:
