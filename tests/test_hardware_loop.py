@@ -347,3 +347,13 @@ def test_loop_arguments_are_checked():
         loop.run(n_ticks=3)
     with loop, pytest.raises(ValueError, match="n_ticks"):
         loop.run()
+
+
+def test_simrig_delay_shows_in_frame_numbers_not_in_receive_age():
+    clock = FakeClock()
+    rig = SimRig(TinyPlant(0.05), clock, faults=FaultSpec(delay=2))
+    rig.output.open()
+    clock.advance(0.5)                              # 10 plant steps
+    m = rig.source.latest()
+    assert m.frame == 8 and m.device_time == pytest.approx(0.4)
+    assert clock.now() - m.receive_time == pytest.approx(0.0)   # it arrived just now, two periods late

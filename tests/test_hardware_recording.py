@@ -41,11 +41,12 @@ def test_rows_round_trip_with_a_sidecar(tmp_path):
 def test_trajectories_use_applied_inputs_and_split_at_faults(tmp_path):
     path = tmp_path / "rec.sqlite"
     with Recorder(path, 2, 2) as rec:
-        for k in range(12):
-            fault = int(Fault.MEAS_STALE) if k == 4 else int(Fault.CMD_CLAMPED) if k == 2 else 0
-            rec.append(_row(k, fault=fault, skipped=1 if k == 8 else 0))
+        for k in range(16):
+            fault = {4: Fault.MEAS_STALE, 2: Fault.CMD_CLAMPED, 13: Fault.NO_ACK}.get(k, Fault.NONE)
+            rec.append(_row(k, fault=int(fault), skipped=1 if k == 8 else 0))
     trajs = to_trajectories(path)
-    assert [len(t) for t in trajs] == [4, 3, 4]          # rows 0-3 | 5-7 | 8-11 (8 follows a skipped period)
+    # rows 0-3 | 5-7 | 8-11 (8 follows a skipped period); row 13 (unacknowledged) ends the last one
+    assert [len(t) for t in trajs] == [4, 3, 5, 2]
     assert all(isinstance(t, Trajectory) for t in trajs)
     assert np.allclose(trajs[0].u[:, 0], [0.0, 0.1, 0.2, 0.3])   # applied, not the requested k + 100
     assert trajs[1].t[0] == 0.0 and trajs[1].Ts == pytest.approx(0.1)

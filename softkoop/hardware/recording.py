@@ -31,7 +31,9 @@ __all__ = ["Recorder", "read_recording", "read_sidecar", "to_trajectories", "sid
 _SCALARS = [("seq", "INTEGER"), ("t_mono", "REAL"), ("t_wall", "REAL"), ("deadline", "REAL"),
             ("lateness", "REAL"), ("skipped", "INTEGER"), ("meas_age", "REAL"), ("frame", "INTEGER"),
             ("miss", "INTEGER"), ("fault", "INTEGER"), ("solve_time", "REAL"), ("status", "TEXT")]
-_BAD_MEAS = Fault.MEAS_MISSING | Fault.MEAS_STALE | Fault.MEAS_INVALID | Fault.WATCHDOG
+# rows whose measurement is unusable, or whose applied input is uncertain (unacknowledged, not written)
+_SPLIT = (Fault.MEAS_MISSING | Fault.MEAS_STALE | Fault.MEAS_INVALID | Fault.WATCHDOG | Fault.NO_ACK
+          | Fault.OUTPUT_ERROR | Fault.TOO_MANY_MISSES | Fault.INTERRUPTED)
 
 
 def sidecar_path(path: str | os.PathLike) -> Path:
@@ -152,8 +154,9 @@ def read_sidecar(path) -> dict:
 def to_trajectories(path, min_length: int = 2, split_on_faults: bool = True) -> list[Trajectory]:
     """Turn a recording into trajectories for fitting, with ``u`` = the applied input.
 
-    Rows whose measurement was missing, stale or invalid, rows after a skipped period (the
-    sampling was not uniform) and rows with non-finite values end a segment; segments shorter than
+    Rows whose measurement was missing, stale or invalid, rows whose command was not acknowledged
+    or not written (so the applied input is uncertain), rows after a skipped period (the sampling
+    was not uniform) and rows with non-finite values end a segment; segments shorter than
     ``min_length`` are dropped. Times are the nominal tick deadlines relative to the segment start.
     """
     min_length = check_int("min_length", min_length, 2)
@@ -161,8 +164,7 @@ def to_trajectories(path, min_length: int = 2, split_on_faults: bool = True) -> 
     T = rec["seq"].size
     ok = np.isfinite(rec["y"]).all(axis=1) & np.isfinite(rec["u_app"]).all(axis=1)
     if split_on_faults:
-        bad_meas = (rec["fault"].astype(np.int64) & int(_BAD_MEAS)) != 0
-        ok &= ~bad_meas
+        ok &= (rec["fault"].astype(np.int64) & int(_SPLIT)) == 0
     start_new = (rec["skipped"] > 0) if T else np.zeros(0, bool)
     out, seg = [], []
 
