@@ -99,3 +99,81 @@ def test_bad_configurations_are_named(tmp_path):
     cfg.write_text('[rig]\nkind = "hardware"\n')
     with pytest.raises(ValueError, match="rig.port"):
         main(["collect", str(cfg)])
+
+
+class _Lag:
+    """Two first-order lags, 0.1 m/V."""
+
+    Ts, n_outputs, n_inputs = 0.05, 2, 2
+    u_bounds = (np.zeros(2), np.full(2, 10.0))
+
+    def reset(self):
+        self.y = np.zeros(2)
+        return self.y
+
+    def step(self, u):
+        self.y = 0.8 * self.y + 0.02 * np.asarray(u)
+        return self.y
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGKILL"])
+def test_a_cli_process_on_hardware_leaves_the_pressures_at_zero_when_stopped(tmp_path, sig):
+    """`softkoop collect` in its own process drives the emulated hardware of this process; SIGINT
+    makes it zero the outputs itself (exit 130), SIGKILL leaves it to the firmware's 150 ms watchdog."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from softkoop.hardware import FakeFirmware, FakeNatNetServer, PlantEmulator
+
+    with FakeFirmware(2) as fw, FakeNatNetServer() as srv:
+        emu = PlantEmulator(_Lag(), fw, srv, frame_rate=60.0).start()
+        try:
+            cfg = tmp_path / "hw.toml"
+            cfg.write_text(f"""
+[rig]
+kind = "hardware"
+port = "{fw.port}"
+channels = 2
+[source]
+kind = "natnet"
+command_port = {srv.command_port}
+components = [0, 1]
+[loop]
+rate = 20.0
+duration = 60.0
+[collect]
+output = "{(tmp_path / 'hw.sqlite').as_posix()}"
+ramp_time = 0.5
+""")
+            proc = subprocess.Popen([sys.executable, "-m", "softkoop.cli", "collect", str(cfg), "--no-progress"],
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+            try:
+                deadline = time.monotonic() + 30
+                while time.monotonic() < deadline and not np.any(fw.outputs_volts() > 0.5):
+                    time.sleep(0.02)
+                assert np.any(fw.outputs_volts() > 0.5), "the CLI never drove the regulators"
+                t_sig = time.monotonic()
+                proc.send_signal(getattr(signal, sig))
+                proc.wait(timeout=20)
+            finally:
+                if proc.poll() is None:
+                    proc.kill()
+                    proc.wait(timeout=10)
+                err = proc.stderr.read()
+                proc.stderr.close()
+            time.sleep(0.3)
+            t_zero = fw.time_of_zero_after(t_sig)
+        finally:
+            emu.stop()
+        assert t_zero is not None and np.all(fw.outputs_volts() == 0)
+        if sig == "SIGINT":
+            assert proc.returncode == 130, err
+            assert not fw.watchdog_trips                 # the host zeroed them, not the firmware
+        else:
+            assert proc.returncode == -signal.SIGKILL
+            assert fw.watchdog_trips and t_zero - t_sig >= 0.1   # only the firmware could
+        r = read_recording(tmp_path / "hw.sqlite")
+        assert r["seq"].size > 0 and (np.diff(r["seq"]) == 1).all()
