@@ -1,7 +1,6 @@
 """The regulator protocol and the serial output, against the fake firmware on a pty."""
 from __future__ import annotations
 
-import os
 import time
 
 import numpy as np

@@ -285,6 +285,24 @@ class ControlLoop:
         dt = float(getattr(res, "solve_time", time.perf_counter() - t))
         return np.asarray(res.u, float), Fault.NONE, dt, getattr(getattr(res, "status", None), "name", "")
 
+    def _write(self, applied: np.ndarray):
+        """Write under the watchdog's lock unless it has tripped. Returns (fault bits, stopping fault, error text)."""
+        try:
+            with self.watchdog.lock:
+                tripped = self.watchdog.check()
+                if tripped:
+                    return Fault.NONE, tripped, None
+                ack = self.output.write(applied, self.seq)
+        except Exception as exc:
+            log.error("output write failed: %r", exc)
+            return Fault.NONE, Fault.OUTPUT_ERROR, f"output error: {exc!r}"
+        if ack.ok and ack.seq == self.seq:
+            self._consec_noack = 0
+            return (Fault.DEVICE_WATCHDOG if ack.status == "watchdog" else Fault.NONE), Fault.NONE, None
+        self._consec_noack += 1
+        stop = Fault.NO_ACK if self._consec_noack >= self.settings.max_missing_acks else Fault.NONE
+        return Fault.NO_ACK, stop, None
+
     # -- the loop ----------------------------------------------------------------------------------
     def run(self, n_ticks: int | None = None, duration: float | None = None, progress: bool = False,
             on_tick=None) -> LoopReport:
@@ -308,7 +326,8 @@ class ControlLoop:
         plan = _Plan(self.m)
         self.safety.reset()
         lateness, solve_times, counts = [], [], Counter()
-        misses = skipped_total = consec_miss = consec_bad = consec_noack = 0
+        misses = skipped_total = consec_miss = consec_bad = 0
+        self._consec_noack = 0
         stop_fault, message, status = Fault.NONE, "completed", LoopStatus.COMPLETED
         bar = None
         if progress:
@@ -358,26 +377,9 @@ class ControlLoop:
                 fault |= safe.fault
                 applied = safe.applied
                 if not stopping:
-                    try:
-                        with self.watchdog.lock:
-                            wfault = self.watchdog.check()
-                            if wfault:
-                                stopping = wfault
-                            else:
-                                ack = self.output.write(applied, self.seq)
-                                if ack.ok and ack.seq == self.seq:
-                                    consec_noack = 0
-                                    if ack.status == "watchdog":
-                                        fault |= Fault.DEVICE_WATCHDOG
-                                else:
-                                    fault |= Fault.NO_ACK
-                                    consec_noack += 1
-                                    if consec_noack >= s.max_missing_acks:
-                                        stopping = Fault.NO_ACK
-                    except Exception as exc:
-                        log.error("output write failed: %r", exc)
-                        stopping = Fault.OUTPUT_ERROR
-                        message = f"output error: {exc!r}"
+                    wfault, stopping, error = self._write(applied)
+                    fault |= wfault
+                    message = message if error is None else error
                 if stopping:
                     fault |= stopping
                     applied = np.zeros(self.m)
