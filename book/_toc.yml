@@ -8,6 +8,10 @@ parts:
   - caption: Data-driven modeling
     chapters:
       - file: ch3_2_three_link
+  - caption: Running on hardware
+    chapters:
+      - file: hw_running_on_hardware
+      - file: hardware_protocol
   - caption: Reference
     chapters:
       - file: scorecard

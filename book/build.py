@@ -1,6 +1,6 @@
 """The main job: execute every chapter notebook in full mode, gather the scorecard, build the HTML book.
 
-Usage: ``python book/build.py [--fast] [--only NAME ...] [--no-execute]``
+Usage: ``python book/build.py [--fast] [--only NAME ...] [--no-execute] [--no-html]``
 
 * Every notebook in ``notebooks/`` must be listed in ``book/_toc.yml`` (and vice versa); each is executed
   by papermill with ``FAST`` and ``RESULTS_DIR`` injected after its ``parameters`` cell and written next to
@@ -36,12 +36,13 @@ def main() -> int:
     ap.add_argument("--only", nargs="*", default=None, help="execute only these notebooks (others keep their "
                     "previous executed copy)")
     ap.add_argument("--no-execute", action="store_true", help="reuse executed copies; only rebuild the HTML")
+    ap.add_argument("--no-html", action="store_true", help="execute (and write results) but do not build the HTML")
     args = ap.parse_args()
 
     listed = toc_files()
     present = sorted(p.stem for p in NOTEBOOKS.glob("*.ipynb"))
     missing = [n for n in present if n not in listed]
-    if missing:
+    if missing and not args.no_html:
         print(f"build: notebooks not in book/_toc.yml: {missing}", file=sys.stderr)
         return 2
     results_dir = (BOOK / "_build" / "fast-results") if args.fast else RESULTS
@@ -55,8 +56,11 @@ def main() -> int:
                 str(NOTEBOOKS / f"{name}.ipynb"), str(BOOK / f"{name}.ipynb"),
                 parameters={"FAST": bool(args.fast), "RESULTS_DIR": str(results_dir)},
                 cwd=str(NOTEBOOKS), kernel_name="python3", progress_bar=False,
+                execution_timeout=3600,
             )
             print(f"[book] {name}: {time.perf_counter() - t0:.1f} s", flush=True)
+    if args.no_html:
+        return 0
     for name in present:
         if not (BOOK / f"{name}.ipynb").exists():
             print(f"build: {name} has no executed copy; run without --no-execute", file=sys.stderr)

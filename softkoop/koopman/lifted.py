@@ -112,9 +112,20 @@ class LinearKoopman(_Lifted):
 
     Attributes
     ----------
-    A_ : ndarray (N, N);  B_ : ndarray (N, m);  C_ : ndarray (n, N)
-    P_ : ndarray (N, N) or None
-    lift_ : the bound lift;  Ts : float (s);  state_dim_ : N;  n_outputs_, n_inputs_
+    A_ : ndarray, shape (N, N)
+        State matrix (``P A`` with the projection).
+    B_ : ndarray, shape (N, m)
+        Input matrix.
+    C_ : ndarray, shape (n, N)
+        Output matrix ``[I 0]``.
+    P_ : ndarray, shape (N, N), or None
+        Projection operator of (3.51) when ``projection=True``.
+    lift_ : lift
+        The lift bound to the snapshot state.
+    Ts : float
+        Sampling period in s.
+    state_dim_ : int
+        Lifted dimension N.
     """
 
     _array_attrs = ("A_", "B_", "P_")
@@ -159,7 +170,12 @@ class BilinearKoopman(_Lifted):
 
     Attributes
     ----------
-    A_ : (N, N);  B_ : (N, m);  H_ : (m, N, N);  C_ : (n, N);  P_ : (N, N) or None
+    A_ : ndarray, shape (N, N)
+    B_ : ndarray, shape (N, m)
+    H_ : ndarray, shape (m, N, N)
+        ``H_[j]`` multiplies ``z u_j``.
+    C_ : ndarray, shape (n, N)
+    P_ : ndarray, shape (N, N), or None
     """
 
     _array_attrs = ("A_", "B_", "H_", "P_")
