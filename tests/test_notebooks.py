@@ -54,3 +54,12 @@ def test_notebook_fast_mode(nb, tmp_path):
         assert rows, f"{f.name} has no rows"
         for r in rows:
             assert r["ours"] is not None, f"{f.name}:{r['id']} has no measured value"
+
+
+def test_every_notebook_is_a_book_page():
+    import yaml
+
+    toc = yaml.safe_load((ROOT / "book" / "_toc.yml").read_text())
+    pages = {c["file"] for part in toc["parts"] for c in part["chapters"]}
+    missing = [nb.stem for nb in NOTEBOOKS if nb.stem not in pages]
+    assert not missing, f"notebooks missing from book/_toc.yml: {missing}"
