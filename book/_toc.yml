@@ -8,6 +8,12 @@ parts:
   - caption: Data-driven modeling
     chapters:
       - file: ch3_2_three_link
+  - caption: Model-based control
+    chapters:
+      - file: ch4_2_mpc_three_link
+  - caption: Control under load
+    chapters:
+      - file: ch5_2_loads_three_link
   - caption: Running on hardware
     chapters:
       - file: hw_running_on_hardware
