@@ -357,3 +357,20 @@ def test_simrig_delay_shows_in_frame_numbers_not_in_receive_age():
     m = rig.source.latest()
     assert m.frame == 8 and m.device_time == pytest.approx(0.4)
     assert clock.now() - m.receive_time == pytest.approx(0.0)   # it arrived just now, two periods late
+
+
+def test_simrig_noise_is_seeded_and_has_the_requested_spread():
+    def run(seed):
+        clock = FakeClock()
+        rig = SimRig(TinyPlant(0.05), clock, faults=FaultSpec(noise=0.01), seed=seed)
+        rig.output.open()
+        ys = []
+        for _ in range(400):
+            clock.advance(0.05)
+            ys.append(rig.source.latest().y)
+        return np.array(ys)
+
+    a, b = run(1), run(1)
+    assert np.array_equal(a, b)                      # deterministic given the seed
+    assert 0.008 < a.std() < 0.012                   # the plant sits at 0, so this is the noise
+    assert not np.array_equal(a, run(2))
