@@ -15,6 +15,8 @@ converged on every step we tried; only if that fails too does the controller fal
 shifted previous plan. On a badly conditioned model (the arm's monomial model fitted on noise-free
 outputs, which lie on a manifold) sqpmethod failed on 10-50 % of the steps; with the 1 mm output
 noise of Chapter 3.2 on 1 step in 300. ``solver="ipopt"`` uses IPOPT throughout.
+``solver_options={"jit": True, "compiler": "shell"}`` compiles the NLP's functions with the system C
+compiler: on the arm task that cut the median step from 2.5 ms to 1.6 ms, after 75 s of compilation.
 
 For a continuous-time model ``ydot = F(y, u)`` (4.6) the inputs are held over each period ``Ts``
 (zero-order hold, the way the plant receives them) and each shooting interval is integrated with
