@@ -1,0 +1,126 @@
+"""Load-aware EDMD at the size of thesis Ch. 5.3: 325,732 snapshot pairs of a 27-variable delayed
+snapshot (9 outputs, 9 inputs, 1 delay), one load (payload), lift (5.24) of 231 functions:
+g = 27 identity + 84 SVD-chosen degree-2 terms (N = 111), gamma = [g; g w] (222), plus u (9).
+
+softkoop (:class:`softkoop.loads.LoadedLinearKoopman`, chunked normal equations) against
+``numpy.linalg.lstsq`` on the same regressor built densely, plus softkoop on one tenth of the pairs
+to show that its memory does not grow with the number of pairs. Every measurement runs in a fresh
+subprocess; peak memory is the growth of the peak resident set size once the data exist.
+The SVD basis selection (3.56-3.58) is done once, outside the timing, on every 10th pair.
+
+Usage: ``python benchmarks/bench_fit_loads.py [--quick]`` (quick: one tenth of the pairs).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import resource
+import subprocess
+import sys
+import time
+
+PAIRS, N_OUT, N_IN, DELAYS, RANK = 325_732, 9, 9, 1, 84
+PAYLOADS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)
+
+
+def _data(pairs: int, seed: int = 0):
+    """Trajectories of a stable system whose dynamics depend on the payload w (kg)."""
+    import numpy as np
+
+    from softkoop.trajectory import Trajectory
+
+    rng = np.random.default_rng(seed)
+    n, m = N_OUT, N_IN
+    A = rng.normal(size=(n, n))
+    A *= 0.9 / max(abs(np.linalg.eigvals(A)))
+    A1 = 0.3 * rng.normal(size=(n, n)) / n
+    B = rng.normal(size=(n, m)) * 0.3
+    c = rng.normal(size=n)
+    n_traj = 49
+    per = -(-pairs // n_traj) + DELAYS + 1
+    trajs = []
+    for i in range(n_traj):
+        w = PAYLOADS[i % len(PAYLOADS)]
+        u = rng.uniform(0, 1, (per, m))
+        y = np.zeros((per, n))
+        for k in range(per - 1):
+            y[k + 1] = (A + w * A1) @ y[k] + B @ u[k] - w * c + 0.05 * np.tanh(y[k]) * u[k, 0]
+        trajs.append(Trajectory(np.arange(per) * 0.083, y + 1e-3 * rng.normal(size=y.shape), u,
+                                np.full((per, 1), w)))
+    return trajs
+
+
+def _lift(trajs):
+    import numpy as np
+
+    import softkoop as sk
+    from softkoop.snapshots import snapshot_pairs
+
+    x = snapshot_pairs(trajs, DELAYS).x
+    c, s = (x.max(0) + x.min(0)) / 2, (x.max(0) - x.min(0)) / 2
+    base = sk.Monomials(2).bind(x.shape[1], None, c, np.where(s > 0, s, 1.0))
+    return sk.lifting.svd_reduce(base, x[::10], rank=RANK)
+
+
+def _rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def worker(method: str, pairs: int) -> dict:
+    import numpy as np
+
+    from softkoop.loads import LoadedLinearKoopman, load_lift
+    from softkoop.snapshots import snapshot_pairs
+
+    trajs = _data(pairs)
+    lift = _lift(trajs)
+    base = _rss_mb()
+    t0 = time.perf_counter()
+    if method == "softkoop":
+        model = LoadedLinearKoopman(lift, n_delays=DELAYS).fit(trajs)
+        n_lift, K = model.n_basis_, model.n_snapshots_
+    else:
+        P = snapshot_pairs(trajs, DELAYS)
+        g = lift.bind(P.x.shape[1])
+        Phi = np.hstack([load_lift(g(P.x), P.w), P.u])
+        np.linalg.lstsq(Phi, g(P.x_next), rcond=None)
+        n_lift, K = Phi.shape[1], len(P)
+    return {"method": method, "time_s": time.perf_counter() - t0, "peak_mb": _rss_mb() - base,
+            "n_lift": n_lift, "pairs": K}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--worker", nargs=2, metavar=("METHOD", "PAIRS"))
+    args = ap.parse_args()
+    if args.worker:
+        print(json.dumps(worker(args.worker[0], int(args.worker[1]))))
+        return
+    full = PAIRS // 10 if args.quick else PAIRS
+    runs = [("softkoop", full // 10), ("softkoop", full), ("lstsq", full)]
+    rows = []
+    for method, pairs in runs:
+        out = subprocess.run([sys.executable, __file__, "--worker", method, str(pairs)],
+                             capture_output=True, text=True)
+        if out.returncode != 0:
+            rows.append({"method": method, "pairs": pairs, "error": out.stderr.strip().splitlines()[-1]})
+        else:
+            rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        print(f"  ran {method} at {pairs:,} pairs", file=sys.stderr, flush=True)
+    print(f"# Load-aware EDMD (Ch. 5.3 size) on {platform.node()} ({platform.processor() or platform.machine()}, "
+          f"{os.cpu_count()} cores), Python {platform.python_version()}")
+    print(f"{'method':<10}{'pairs':>9}{'lifts':>7}{'time [s]':>10}{'peak [MB]':>11}{'vs lstsq':>10}")
+    ref = next((r for r in rows if r.get("method") == "lstsq" and "error" not in r), None)
+    for r in rows:
+        if "error" in r:
+            print(f"{r['method']:<10}{r['pairs']:>9,} failed: {r['error']}")
+            continue
+        ratio = f"{r['time_s'] / ref['time_s']:.2f}x" if ref and r["method"] == "softkoop" and r["pairs"] == ref["pairs"] else ""
+        print(f"{r['method']:<10}{r['pairs']:>9,}{r['n_lift']:>7}{r['time_s']:>10.2f}{r['peak_mb']:>11.0f}{ratio:>10}")
+
+
+if __name__ == "__main__":
+    main()
