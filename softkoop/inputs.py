@@ -110,9 +110,12 @@ class RampAndHold:
             lo, hi = np.broadcast_to(lo, (m,)).copy(), np.broadcast_to(hi, (m,)).copy()
         object.__setattr__(self, "lower", tuple(lo.tolist()))
         object.__setattr__(self, "upper", tuple(hi.tolist()))
+        object.__setattr__(self, "m", lo.size)
         check_positive("Ts", self.Ts)
         check_positive("ramp_time", self.ramp_time, strict=False)
         hmin, hmax = _hold_range(self.hold_time)
+        if np.ndim(self.hold_time) != 0:
+            object.__setattr__(self, "hold_time", (hmin, hmax))
         if self.ramp_time + hmin <= 0:
             raise ValueError("hold_time: expected ramp_time + hold_time > 0 (else the signal never "
                              f"advances), received ramp_time={self.ramp_time}, hold_time={self.hold_time}")
@@ -124,7 +127,11 @@ class RampAndHold:
         return len(self.lower)
 
     def __call__(self, rng: "int | np.random.Generator | None", n_samples: int) -> np.ndarray:
-        """Draw ``u (n_samples, m)`` at ``t_k = k Ts`` using ``rng`` (a seed or Generator)."""
+        """Draw ``u (n_samples, m)`` at ``t_k = k Ts`` using ``rng`` (a seed or Generator).
+
+        Each channel starts at a random target at its own clock's zero (like the lookup table's
+        first column in 3.66), then ramps to the next target over ``ramp_time`` and holds it.
+        """
         rng = as_generator(rng)
         n = check_int("n_samples", n_samples, 1)
         lo, hi = np.asarray(self.lower), np.asarray(self.upper)

@@ -22,7 +22,8 @@ gravity to point along ``(-sin w2, cos w2)``. The Lagrangian gives
 * potential ``V = -g sum_j q_j cos(theta_j - w2) + k/2 |alpha|^2`` with ``q_j = m sum_k R[k, j] + w1 l``
   (this equals ``-m g sum(h_cm) - w1 g h_tip + k/2 |alpha|^2``, ``h = p . (-sin w2, cos w2)``);
 * generalized force ``ku (u - alpha) - d alphadot``: the input ``u`` is a vector of joint
-  reference angles pulled towards by a proportional joint servo of gain ``ku``.
+  reference angles pulled towards by a proportional joint servo of gain ``ku``
+  (``input_mode='torque'``: ``u - d alphadot``, the input being the joint torques).
 
 So ``M(alpha) alphaddot = ku (u - alpha) - d alphadot - k alpha - S^T (h + g q sin(theta - w2))``.
 These closed-form expressions are built once per arm as a CasADi SX graph (no symbolic
@@ -30,7 +31,7 @@ differentiation of the Lagrangian is needed; the tests check them against one).
 
 Integration
 -----------
-The joints are stiff: with the default damping the fast modes sit near ``-d / i`` ~ -1500 1/s
+The joints are stiff: with the default damping the fast modes sit near ``-d / M_33`` ~ -1500 1/s
 while the servo acts on ``ku / d`` ~ 1 s. Each sampling interval (zero-order hold on ``u``) is
 integrated by SUNDIALS CVODES (variable-order BDF, Newton with the exact Jacobian from CasADi's
 automatic differentiation) at ``rtol = 1e-6``, ``atol = 1e-8`` by default; :meth:`ThreeLinkArm.simulate`
