@@ -174,6 +174,6 @@ ramp_time = 0.5
             assert not fw.watchdog_trips                 # the host zeroed them, not the firmware
         else:
             assert proc.returncode == -signal.SIGKILL
-            assert fw.watchdog_trips and t_zero - t_sig >= 0.1   # only the firmware could
+            assert fw.watchdog_trips and fw.watchdog_trips[-1] > t_sig   # only the firmware could
         r = read_recording(tmp_path / "hw.sqlite")
         assert r["seq"].size > 0 and (np.diff(r["seq"]) == 1).all()

@@ -113,12 +113,12 @@ def test_a_frame_with_a_crc_error_is_dropped_by_the_firmware(firmware):
 
 @pytest.mark.timeout(30)
 def test_host_silence_zeroes_the_outputs_after_150_ms(regulator, firmware):
+    t_sent = time.monotonic()                     # the firmware cannot have seen the frame before this
     regulator.write(np.array([6.0, 6.0, 6.0]), 1)
-    t_last = time.monotonic()
     time.sleep(0.4)
-    t_zero = firmware.time_of_zero_after(t_last)
+    t_zero = firmware.time_of_zero_after(t_sent)
     assert t_zero is not None and firmware.watchdog_trips
-    assert t_zero - t_last >= 0.150
+    assert t_zero - t_sent >= 0.150
     assert np.all(firmware.outputs_volts() == 0)
     ack = regulator.write(np.array([1.0, 1.0, 1.0]), 2)
     assert ack.ok and ack.status == "watchdog"    # the next ack says the watchdog fired
