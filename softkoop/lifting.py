@@ -32,6 +32,8 @@ def n_monomials(n_vars: int, degree: int) -> int:
 
 
 def _as_samples(name: str, X: Any, n_vars: int) -> tuple[np.ndarray, bool]:
+    if isinstance(X, np.ndarray) and X.shape == (n_vars,) and X.dtype == np.float64:
+        return X[None, :], True  # the per-step path of a controller: no conversion needed
     arr = np.asarray(X, dtype=float)
     single = arr.ndim == 1
     arr = as_matrix(name, arr[None, :] if single else arr, cols=n_vars, finite=False)
@@ -109,6 +111,7 @@ class Monomials:
                     e[i] += 1
                 exps.append(tuple(e))
         self.exponents = np.array(exps, dtype=np.int64)
+        self._var_index = np.broadcast_to(np.arange(n), self.exponents.shape)
         index = {e: k for k, e in enumerate(exps)}
         # Each monomial of degree >= 2 is (parent monomial) * x[var]: one multiply per feature.
         self._steps = []  # per degree: (target idx, parent idx, var idx)
@@ -163,10 +166,23 @@ class Monomials:
         """Evaluate the basis: ``(k, n_vars) -> (k, n_features)`` (or 1-D in, 1-D out)."""
         self._require_bound()
         X, single = _as_samples("X", X, self.n_vars)
+        if single:
+            return self._one_sample(X[0])
         Zt = self._normalized_features(X)
         Zt[: self.n_vars] = X.T
         Z = Zt.T
         return Z[0].copy() if single else Z
+
+    def _one_sample(self, x: np.ndarray) -> np.ndarray:
+        """One sample from a table of powers: a few array operations instead of one per feature
+        (what a controller calls every step)."""
+        xn = x if self.center is None else (x - self.center) / self.scale
+        powers = np.ones((self.n_vars, self.degree + 1))
+        for k in range(1, self.degree + 1):
+            powers[:, k] = powers[:, k - 1] * xn
+        z = powers[self._var_index, self.exponents].prod(axis=1)
+        z[: self.n_vars] = x
+        return z
 
     def _normalized_features(self, X: np.ndarray) -> np.ndarray:
         """Feature-major ``(N, k)`` monomials of the normalized variables (identity rows normalized too)."""

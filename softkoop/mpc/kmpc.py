@@ -8,7 +8,6 @@ import numpy as np
 
 from .._validation import as_matrix
 from ._base import RecedingHorizon
-from ._fastlift import single_sample_lift
 from .condensed import CondensedQP, DaqpQP, block_toeplitz, output_power_stack, toeplitz_index
 from .cost import MPCWeights, check_constraints, output_selection_matrix, reference_window
 from .result import MPCResult, SolveStatus
@@ -51,9 +50,8 @@ class KMPC(RecedingHorizon):
     def __init__(self, model: Any, horizon: int, weights: MPCWeights = MPCWeights(), *,
                  output_selection: Any = None, u_bounds: Any = None, constraints: Any = None,
                  solver_settings: dict | None = None) -> None:
-        lift = model.lift_state
-        if hasattr(model, "lift_"):
-            lift = single_sample_lift(model.lift_, int(getattr(model, "n_state_vars_", model.C_.shape[0])))
+        # the bound lift itself: Monomials evaluates one sample from a table of powers
+        lift = model.lift_ if hasattr(model, "lift_") else model.lift_state
         self._setup(model.A_, model.B_, model.C_, horizon, weights, lift=lift,
                     n_delays=getattr(model, "n_delays", 0), embed=getattr(model, "embed", None),
                     Ts=getattr(model, "Ts", None), output_selection=output_selection, u_bounds=u_bounds,
