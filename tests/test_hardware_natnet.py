@@ -148,3 +148,34 @@ def test_udp_pose_source_guards():
     finally:
         tx.close()
         src.close()
+
+
+@pytest.mark.timeout(30)
+def test_zmq_pose_source_receives_and_guards():
+    import zmq
+
+    from softkoop.hardware import ZmqPoseSource
+
+    ctx = zmq.Context.instance()
+    pub = ctx.socket(zmq.PUB)
+    pub.setsockopt(zmq.LINGER, 0)
+    port = pub.bind_to_random_port("tcp://127.0.0.1")
+    src = ZmqPoseSource(2, f"tcp://127.0.0.1:{port}")
+    src.open()
+    try:
+        frame = 0
+        while src.latest() is None and frame < 400:      # a SUB socket misses what is sent before it joins
+            frame += 1
+            pub.send(encode_pose(frame, frame / 60, [0.01, 0.02]))
+            time.sleep(0.005)
+        assert src.latest() is not None
+        first = src.latest().frame
+        pub.send(encode_pose(first - 1, 0.0, [9.0, 9.0]))    # out of order
+        pub.send(b"SKP1garbage")
+        pub.send(encode_pose(first + 3, 0.5, [0.03, 0.04]))
+        assert wait_for(lambda: src.latest().frame == first + 3)
+        assert src.stats["out_of_order"] == 1 and src.stats["malformed"] == 1 and src.stats["gap_frames"] >= 2
+        assert np.allclose(src.latest().y, [0.03, 0.04])
+    finally:
+        src.close()
+        pub.close()

@@ -4,7 +4,7 @@
 - Outputs: :class:`SerialRegulator` (the framed protocol of :mod:`.protocol`, documented in
   ``book/hardware_protocol.md``), tested against :class:`FakeFirmware` on a pty.
 - Pose sources: :class:`NatNetSource` (OptiTrack), tested against :class:`FakeNatNetServer`, and
-  :class:`UdpPoseSource` for other trackers (a webcam laser-dot tracker, a PhaseSpace bridge).
+  :class:`UdpPoseSource` / :class:`ZmqPoseSource` for other trackers (a webcam laser-dot tracker, a PhaseSpace bridge).
 - Simulation: :class:`SimRig` (a plant behind both interfaces, with a fault injector) and
   :class:`PlantEmulator` (a plant between the fake firmware and the fake NatNet server).
 - The fixed-rate :class:`ControlLoop` with its :class:`SafetyFilter` and :class:`Watchdog`;
@@ -24,7 +24,7 @@ from .rigs import Rig, build_rig
 from .safety import Fault, SafetyFilter, SafetyResult
 from .serial_regulator import SerialRegulator
 from .simrig import FaultSpec, PlantEmulator, SimRig
-from .udp_source import UdpPoseSource, encode_pose
+from .udp_source import UdpPoseSource, ZmqPoseSource, encode_pose
 from .watchdog import Watchdog
 
 __all__ = ["FakeClock", "MonotonicClock", "FakeFirmware", "FakeNatNetServer", "FaultEvent", "FaultSchedule",
@@ -32,4 +32,4 @@ __all__ = ["FakeClock", "MonotonicClock", "FakeFirmware", "FakeNatNetServer", "F
            "PressureOutput", "ControlLoop", "LoopReport", "LoopSettings", "LoopStatus", "NatNetSource", "Playback",
            "Recorder", "read_recording", "read_sidecar", "to_trajectories", "Rig", "build_rig", "Fault",
            "SafetyFilter", "SafetyResult", "SerialRegulator", "FaultSpec", "PlantEmulator", "SimRig",
-           "UdpPoseSource", "encode_pose", "Watchdog"]
+           "UdpPoseSource", "ZmqPoseSource", "encode_pose", "Watchdog"]

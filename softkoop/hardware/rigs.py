@@ -14,7 +14,7 @@ Keys (all optional except where a kind needs them): ``plant`` (class name in
 (emulated), ``natnet_version`` (emulated, e.g. [4, 1]), ``faults`` (table of
 :class:`FaultSpec` fields, sim only), and a ``[source]`` table for hardware:
 ``kind = "natnet"`` (``server``, ``command_port``, ``rigid_body_id``, ``components``, ``scale``)
-or ``kind = "udp"`` (``port``, ``n_outputs``).
+or ``kind = "udp"`` (``port``, ``n_outputs``) or ``kind = "zmq"`` (``endpoint``, ``n_outputs``).
 """
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ from .interfaces import PressureCalibration
 from .natnet_source import NatNetSource
 from .serial_regulator import SerialRegulator
 from .simrig import FaultSpec, PlantEmulator, SimRig
-from .udp_source import UdpPoseSource
+from .udp_source import UdpPoseSource, ZmqPoseSource
 
 __all__ = ["Rig", "build_plant", "build_rig"]
 
@@ -124,7 +124,9 @@ def build_rig(config: dict, plant=None) -> Rig:
             src = NatNetSource(clock=clock, **src_cfg)
         elif skind == "udp":
             src = UdpPoseSource(int(src_cfg.pop("n_outputs")), clock=clock, **src_cfg)
+        elif skind == "zmq":
+            src = ZmqPoseSource(int(src_cfg.pop("n_outputs")), clock=clock, **src_cfg)
         else:
-            raise ValueError(f"source.kind: expected 'natnet' or 'udp', received {skind!r}")
+            raise ValueError(f"source.kind: expected 'natnet', 'udp' or 'zmq', received {skind!r}")
         return Rig(out, src, clock, cal)
     raise ValueError(f"rig.kind: expected 'sim', 'emulated' or 'hardware', received {kind!r}")

@@ -81,12 +81,16 @@ class DatagramPoseSource:
         self._thread = threading.Thread(target=self._run, name=type(self).__name__, daemon=True)
         self._thread.start()
 
+    def _recv(self, timeout: float) -> bytes | None:
+        """One message, or ``None`` after ``timeout`` s (subclasses with other transports override this)."""
+        r, _, _ = select.select([self._sock], [], [], timeout)
+        return self._sock.recv(65536) if r else None
+
     def _run(self) -> None:
         while not self._stop.is_set():
             try:
-                r, _, _ = select.select([self._sock], [], [], 0.05)
-                if r:
-                    data = self._sock.recv(65536)
+                data = self._recv(0.05)
+                if data is not None:
                     self.handle(data, self.clock.now())
                 self._idle()
             except OSError as exc:

@@ -1,6 +1,7 @@
-"""A generic UDP pose source for trackers without NatNet (a webcam laser-dot tracker, a PhaseSpace bridge).
+"""Generic pose sources for trackers without NatNet (a webcam laser-dot tracker, a PhaseSpace bridge).
 
-The sender pushes one datagram per sample to the host's port (all little-endian)::
+The sender pushes one message per sample, over UDP to the host's port (:class:`UdpPoseSource`) or
+over a ZeroMQ PUB socket (:class:`ZmqPoseSource` subscribes), all little-endian::
 
     magic "SKP1" | frame:u32 | device_time:f64 | valid:u8 | n:u8 | y:f64 * n
 
@@ -17,7 +18,7 @@ import numpy as np
 
 from .stream import DatagramPoseSource, MalformedPacket
 
-__all__ = ["MAGIC", "encode_pose", "UdpPoseSource"]
+__all__ = ["MAGIC", "encode_pose", "decode_pose", "UdpPoseSource", "ZmqPoseSource"]
 
 MAGIC = b"SKP1"
 _HEAD = struct.Struct("<4sIdBB")
@@ -57,12 +58,57 @@ class UdpPoseSource(DatagramPoseSource):
         return sock
 
     def _decode(self, data: bytes):
-        if len(data) < _HEAD.size:
-            raise MalformedPacket(f"{len(data)} bytes: shorter than the {_HEAD.size}-byte header")
-        magic, frame, t_dev, valid, n = _HEAD.unpack_from(data)
-        if magic != MAGIC:
-            raise MalformedPacket(f"bad magic {magic!r}")
-        if len(data) != _HEAD.size + 8 * n:
-            raise MalformedPacket(f"{n} values announced, {len(data) - _HEAD.size} payload bytes received")
-        y = np.frombuffer(data, dtype="<f8", count=n, offset=_HEAD.size).astype(float)
-        return frame, t_dev, y, bool(valid)
+        return decode_pose(data)
+
+
+class ZmqPoseSource(DatagramPoseSource):
+    """Subscribe to pose messages (the :func:`encode_pose` format) published on a ZeroMQ endpoint.
+
+    Parameters
+    ----------
+    n_outputs : int
+        Expected length of ``y``.
+    endpoint : str
+        The publisher's address, e.g. ``"tcp://127.0.0.1:5556"``.
+    clock : Clock, optional
+        Receive time stamps (the loop's clock).
+    """
+
+    def __init__(self, n_outputs: int, endpoint: str, clock=None):
+        super().__init__(n_outputs, clock)
+        self.endpoint = str(endpoint)
+        self._ctx = None
+
+    def _make_socket(self):
+        import zmq
+
+        self._ctx = zmq.Context.instance()
+        sock = self._ctx.socket(zmq.SUB)
+        sock.setsockopt(zmq.SUBSCRIBE, b"")
+        sock.setsockopt(zmq.RCVHWM, 10)          # keep only recent samples if the reader falls behind
+        sock.setsockopt(zmq.LINGER, 0)
+        sock.connect(self.endpoint)
+        self._poller = zmq.Poller()
+        self._poller.register(sock, zmq.POLLIN)
+        return sock
+
+    def _recv(self, timeout: float) -> bytes | None:
+        if self._poller.poll(int(timeout * 1000)):
+            return self._sock.recv()
+        return None
+
+    def _decode(self, data: bytes):
+        return decode_pose(data)
+
+
+def decode_pose(data: bytes):
+    """``(frame, device_time, y (n,), valid)`` from one message; raises MalformedPacket."""
+    if len(data) < _HEAD.size:
+        raise MalformedPacket(f"{len(data)} bytes: shorter than the {_HEAD.size}-byte header")
+    magic, frame, t_dev, valid, n = _HEAD.unpack_from(data)
+    if magic != MAGIC:
+        raise MalformedPacket(f"bad magic {magic!r}")
+    if len(data) != _HEAD.size + 8 * n:
+        raise MalformedPacket(f"{n} values announced, {len(data) - _HEAD.size} payload bytes received")
+    y = np.frombuffer(data, dtype="<f8", count=n, offset=_HEAD.size).astype(float)
+    return frame, t_dev, y, bool(valid)
