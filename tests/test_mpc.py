@@ -250,3 +250,27 @@ def test_single_sample_lift_matches_the_lift():
     np.testing.assert_allclose(fast(x), lift(x), rtol=1e-13, atol=1e-14)
     other = lambda v: np.concatenate([v, v ** 2])                   # noqa: E731
     assert single_sample_lift(other, 4) is other                    # no exponent table: used as is
+
+
+def test_observe_applied_replaces_the_last_input_in_the_rate_penalty_and_history():
+    import numpy as np
+    import pytest
+
+    from softkoop.mpc import KMPC, MPCWeights
+
+    A, B, C = np.array([[0.9]]), np.array([[0.5]]), np.array([[1.0]])
+    ctl = KMPC.from_matrices(A, B, C, 5, MPCWeights(running=1.0, rate=10.0))
+    r = np.ones((5, 1))
+    u_free = ctl.step(np.array([0.0]), r).u.copy()
+    ctl.reset()
+    ctl.step(np.array([0.0]), r)
+    ctl.observe_applied([0.0])            # the loop clamped the command to zero
+    after_zero = ctl.step(np.array([0.0]), r).u
+    ctl.reset()
+    ctl.step(np.array([0.0]), r)
+    after_free = ctl.step(np.array([0.0]), r).u
+    # with a rate penalty the next command starts from what was applied, not from what was asked
+    assert u_free[0] > 0
+    assert after_zero[0] < after_free[0] - 1e-6
+    with pytest.raises(ValueError, match="u: expected shape"):
+        ctl.observe_applied([0.0, 1.0])

@@ -8,6 +8,8 @@ import warnings
 
 import numpy as np
 
+from .._validation import as_vector
+
 from .._validation import check_int
 from ._history import StateHistory
 from .cost import MPCWeights, check_u_bounds
@@ -89,6 +91,20 @@ class RecedingHorizon:
         if self.u_bounds is not None:
             plan = np.clip(plan, self.u_bounds[0], self.u_bounds[1])
         return plan
+
+    def observe_applied(self, u) -> None:
+        """Record the input actually applied after the latest step.
+
+        A hardware loop calls this when its safety filter clamped the command or it applied a
+        fallback, so that the rate penalty and the delay history use what the plant received.
+
+        Parameters
+        ----------
+        u : array_like, shape (m,)
+        """
+        u = as_vector("u", u, self.n_inputs)
+        self._u_prev = u.copy()
+        self._history.replace_last_input(u)
 
     def _finish(self, u_plan: np.ndarray, y_pred: np.ndarray, cost: float, status: SolveStatus,
                 t0: float, message: str = "") -> MPCResult:

@@ -66,3 +66,8 @@ class StateHistory:
         """Store the input applied after the latest output."""
         if self.d:
             self._u = np.vstack([self._u[1:], u])
+
+    def replace_last_input(self, u: np.ndarray) -> None:
+        """Overwrite the newest stored input (the command was changed before it was applied)."""
+        if self.d:
+            self._u[-1] = u
