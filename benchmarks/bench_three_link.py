@@ -3,6 +3,8 @@
 Run: ``.venv/bin/python benchmarks/bench_three_link.py [--quick]``. Prints a table: milliseconds of
 CPU per sampling interval under random ramp-and-hold inputs and the largest link-end error against
 a CVODES solution at rtol 1e-12; the solve_ivp rows are the baseline (measured in the same run).
+Then the time to collect the Chapter 3.2 dataset one trial at a time, in batches, and in batches
+with the JIT-compiled model (CPU time is this process's; the compiler runs in a child process).
 """
 from __future__ import annotations
 
@@ -48,17 +50,17 @@ def main() -> None:
     n_trials, duration = (4, 20.0) if args.quick else (30, 20.0)
     print(f"\ncollect(ThreeLinkArm(), RampAndHold(ramp 1 s, hold U(0, 1) s, stagger 1/3 s), "
           f"n_trials={n_trials}, duration={duration:g} s)")
-    print(f"{'batch_size':>10s} {'samples':>8s} {'wall s':>8s} {'CPU s':>8s}")
+    print(f"{'batch_size':>10s} {'jit':>5s} {'samples':>8s} {'wall s':>8s} {'CPU s':>8s}  (jit: wall includes gcc)")
     results = {}
-    for batch_size in (1, 16):
-        plant = ThreeLinkArm()
+    for batch_size, jit in ((1, False), (16, False), (16, True)):
+        plant = ThreeLinkArm(jit=jit)
         t0, c0 = time.perf_counter(), time.process_time()
         data = collect(plant, gen, n_trials=n_trials, duration=duration, seed=0, progress=False,
                        batch_size=batch_size)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-        results[batch_size] = data
-        print(f"{batch_size:10d} {sum(len(d) for d in data):8d} {wall:8.2f} {cpu:8.2f}")
-    diff = max(np.abs(a.y - b.y).max() for a, b in zip(results[1], results[16]))
+        results[batch_size, jit] = data
+        print(f"{batch_size:10d} {str(jit):>5s} {sum(len(d) for d in data):8d} {wall:8.2f} {cpu:8.2f}")
+    diff = max(np.abs(a.y - b.y).max() for a, b in zip(results[1, False], results[16, False]))
     print(f"largest |y(batch 16) - y(batch 1)|: {diff:.1e} m")
 
 if __name__ == "__main__":

@@ -265,6 +265,15 @@ def test_simulate_batch_matches_one_at_a_time():
         arm.simulate_batch(u, alpha0=a0[:2])
 
 
+def test_jit_compiled_integrator_gives_the_same_trajectory():
+    u = np.random.default_rng(10).uniform(-1, 1, (10, 3))
+    y = ThreeLinkArm(w=(0.3, 0.2)).simulate(u, alpha0=[0.2, 0.0, -0.2]).y
+    y_jit = ThreeLinkArm(w=(0.3, 0.2), jit=True).simulate(u, alpha0=[0.2, 0.0, -0.2]).y
+    np.testing.assert_allclose(y_jit, y, atol=1e-12)
+    with pytest.raises(TypeError, match="jit"):
+        ThreeLinkArm(jit="yes")
+
+
 def test_simulate_returns_trajectory_and_is_deterministic():
     arm = ThreeLinkArm(w=(0.2, 0.1))
     u = np.random.default_rng(8).uniform(-1, 1, (30, 3))

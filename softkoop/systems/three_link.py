@@ -198,6 +198,11 @@ class ThreeLinkArm:
         ends of a 30 s ramp-and-hold trial stay within about 6e-6 m of a 1e-12 solution with
         :meth:`simulate` (0.46 ms CPU per sample) and within about 5e-8 m with
         :meth:`simulate_batch` (0.43 ms per sample for 16 trials together).
+    jit : bool, default False
+        Compile the model functions CVODES calls to C with the system compiler (CasADi's ``shell``
+        JIT, needs ``gcc``/``cc``): measured 4x faster :meth:`simulate_batch` and 1.7x faster
+        single trials, after 1-6 s of compilation per arm and per batch size. Worth it only for
+        long runs.
 
     Attributes
     ----------
@@ -213,7 +218,7 @@ class ThreeLinkArm:
     n_inputs: int = N_LINKS
 
     def __init__(self, params: ThreeLinkParams | None = None, *, w=(0.0, 0.0), method: str = "cvodes",
-                 rtol: float = 1e-6, atol: float = 1e-8) -> None:
+                 rtol: float = 1e-6, atol: float = 1e-8, jit: bool = False) -> None:
         if params is None:
             params = ThreeLinkParams()
         if not isinstance(params, ThreeLinkParams):
@@ -225,16 +230,12 @@ class ThreeLinkArm:
         self.method = method
         self.rtol = check_positive("rtol", rtol)
         self.atol = check_positive("atol", atol)
+        if not isinstance(jit, bool):
+            raise TypeError(f"jit: expected a bool, received {jit!r}")
+        self.jit = jit
         self._model = _build_model(params)
-        if method == "cvodes":
-            dae = {"x": self._model["x"], "p": self._model["p"], "ode": self._model["ode"]}
-            integ = ca.integrator("three_link_step", "cvodes", dae, 0.0, self.Ts,
-                                  {"abstol": self.atol, "reltol": self.rtol})
-            xs, ps = ca.MX.sym("x", 2 * N_LINKS), ca.MX.sym("p", N_LINKS + 2)
-            self._step_fn = ca.Function("step", [xs, ps], [integ(x0=xs, p=ps)["xf"]])
-        self._rolls: dict[int, ca.Function] = {}
-        self._steps_batch: dict[int, ca.Function] = {}
-        self._rolls_batch: dict[tuple[int, int], ca.Function] = {}
+        self._steps: dict[int, ca.Function] = {}                  # CVODES over Ts, K stacked trials
+        self._rolls: dict[tuple[int, int], ca.Function] = {}      # ... repeated n times
         self._w = np.zeros(2)
         self.set_load(w)
         self._x = np.zeros(2 * N_LINKS)
@@ -242,16 +243,16 @@ class ThreeLinkArm:
     def __getstate__(self) -> dict:
         # the CasADi graphs are rebuilt on unpickling (they do not pickle without a context)
         return {"params": self.params, "w": self._w, "method": self.method, "rtol": self.rtol,
-                "atol": self.atol, "x": self._x}
+                "atol": self.atol, "jit": self.jit, "x": self._x}
 
     def __setstate__(self, state: dict) -> None:
         self.__init__(state["params"], w=state["w"], method=state["method"], rtol=state["rtol"],
-                      atol=state["atol"])
+                      atol=state["atol"], jit=state.get("jit", False))
         self._x = np.array(state["x"], dtype=float)
 
     def __repr__(self) -> str:
         return (f"ThreeLinkArm({self.params!r}, w={self._w.tolist()}, method={self.method!r}, "
-                f"rtol={self.rtol:g}, atol={self.atol:g})")
+                f"rtol={self.rtol:g}, atol={self.atol:g}, jit={self.jit})")
 
     # ------------------------------------------------------------------ Plant interface
     @property
@@ -306,7 +307,7 @@ class ThreeLinkArm:
         u = as_vector("u", u, N_LINKS)
         if self.method == "cvodes":
             try:
-                x = np.asarray(self._step_fn(self._x, np.concatenate([u, self._w]))).ravel()
+                x = np.asarray(self._step_function(1)(self._x, np.concatenate([u, self._w]))).ravel()
             except RuntimeError as exc:
                 raise RuntimeError(f"ThreeLinkArm.step: CVODES failed from state {self._x} with u={u}") from exc
         else:
@@ -332,9 +333,7 @@ class ThreeLinkArm:
             raise ValueError("u: expected at least one row, received shape (0, 3)")
         y0 = self.reset(alpha0, alphadot0, w)
         if self.method == "cvodes" and n > 1:
-            roll = self._rolls.get(n - 1)
-            if roll is None:
-                roll = self._rolls[n - 1] = self._step_fn.mapaccum("roll", n - 1)
+            roll = self._roll(1, n - 1)
             p = np.vstack([u[:-1].T, np.tile(self._w[:, None], (1, n - 1))])
             try:
                 xs = np.asarray(roll(self._x, p))
@@ -392,7 +391,7 @@ class ThreeLinkArm:
                 _check_load(f"w[{k}]", loads[k])
         if self.method != "cvodes":
             return [self.simulate(u[k], a0[k], ad0[k], loads[k]) for k in range(K)]
-        roll = self._batch_roll(K, n - 1)
+        roll = self._roll(K, n - 1)
         x0 = np.concatenate([a0, ad0], axis=1).ravel()                       # trial-major (6K,)
         p = np.concatenate([u[:, :-1], np.repeat(loads[:, None, :], n - 1, axis=1)], axis=2)
         try:
@@ -408,19 +407,28 @@ class ThreeLinkArm:
         t = self.Ts * np.arange(n)
         return [Trajectory(t, y[k], u[k], np.tile(loads[k], (n, 1))) for k in range(K)]
 
-    def _batch_roll(self, K: int, n_steps: int) -> ca.Function:
-        key = (K, n_steps)
-        if key not in self._rolls_batch:
-            if K not in self._steps_batch:
-                xs, ps = ca.SX.sym("x", 2 * N_LINKS, K), ca.SX.sym("p", N_LINKS + 2, K)
-                ode = self._model["rhs"].map(K)(xs, ps[:N_LINKS, :], ps[N_LINKS:, :])
-                dae = {"x": ca.vec(xs), "p": ca.vec(ps), "ode": ca.vec(ode)}
-                integ = ca.integrator("three_link_batch", "cvodes", dae, 0.0, self.Ts,
-                                      {"abstol": self.atol, "reltol": self.rtol})
-                x, p = ca.MX.sym("x", 2 * N_LINKS * K), ca.MX.sym("p", (N_LINKS + 2) * K)
-                self._steps_batch[K] = ca.Function("step_batch", [x, p], [integ(x0=x, p=p)["xf"]])
-            self._rolls_batch[key] = self._steps_batch[K].mapaccum("roll_batch", n_steps)
-        return self._rolls_batch[key]
+    def _integrator_options(self) -> dict:
+        opts = {"abstol": self.atol, "reltol": self.rtol}
+        if self.jit:
+            opts.update({"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O1"], "verbose": False}})
+        return opts
+
+    def _step_function(self, K: int) -> ca.Function:
+        """CVODES over one period for ``K`` stacked trials: (x (6K,), p = [u; w] (5K,)) -> x (6K,)."""
+        if K not in self._steps:
+            xs, ps = ca.SX.sym("x", 2 * N_LINKS, K), ca.SX.sym("p", N_LINKS + 2, K)
+            ode = self._model["rhs"].map(K)(xs, ps[:N_LINKS, :], ps[N_LINKS:, :])
+            dae = {"x": ca.vec(xs), "p": ca.vec(ps), "ode": ca.vec(ode)}
+            integ = ca.integrator(f"three_link_x{K}", "cvodes", dae, 0.0, self.Ts, self._integrator_options())
+            x, p = ca.MX.sym("x", 2 * N_LINKS * K), ca.MX.sym("p", (N_LINKS + 2) * K)
+            self._steps[K] = ca.Function(f"step_x{K}", [x, p], [integ(x0=x, p=p)["xf"]])
+        return self._steps[K]
+
+    def _roll(self, K: int, n_steps: int) -> ca.Function:
+        """``n_steps`` periods in one C-level loop (``mapaccum``); inputs p (5K, n_steps)."""
+        if (K, n_steps) not in self._rolls:
+            self._rolls[(K, n_steps)] = self._step_function(K).mapaccum(f"roll_x{K}", n_steps)
+        return self._rolls[(K, n_steps)]
 
     # ------------------------------------------------------------------ model
     def output(self, alpha) -> np.ndarray:
