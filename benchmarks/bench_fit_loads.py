@@ -5,7 +5,7 @@ g = 27 identity + 84 SVD-chosen degree-2 terms (N = 111), gamma = [g; g w] (222)
 softkoop (:class:`softkoop.loads.LoadedLinearKoopman`, chunked normal equations) against
 ``numpy.linalg.lstsq`` on the same regressor built densely, plus softkoop on one tenth of the pairs
 to show that its memory does not grow with the number of pairs. Every measurement runs in a fresh
-subprocess; peak memory is the growth of the peak resident set size once the data exist.
+subprocess; peak memory is the growth of the peak resident set size once the snapshot pairs exist.
 The SVD basis selection (3.56-3.58) is done once, outside the timing, on every 10th pair.
 
 Usage: ``python benchmarks/bench_fit_loads.py [--quick]`` (quick: one tenth of the pairs).
@@ -39,9 +39,10 @@ def _data(pairs: int, seed: int = 0):
     B = rng.normal(size=(n, m)) * 0.3
     c = rng.normal(size=n)
     n_traj = 49
-    per = -(-pairs // n_traj) + DELAYS + 1
+    q = pairs // n_traj
     trajs = []
     for i in range(n_traj):
+        per = (q if i < n_traj - 1 else pairs - q * (n_traj - 1)) + DELAYS + 1   # exactly `pairs` in all
         w = PAYLOADS[i % len(PAYLOADS)]
         u = rng.uniform(0, 1, (per, m))
         y = np.zeros((per, n))
@@ -76,13 +77,13 @@ def worker(method: str, pairs: int) -> dict:
 
     trajs = _data(pairs)
     lift = _lift(trajs)
+    P = snapshot_pairs(trajs, DELAYS)      # the data: built before the memory baseline
     base = _rss_mb()
     t0 = time.perf_counter()
     if method == "softkoop":
-        model = LoadedLinearKoopman(lift, n_delays=DELAYS).fit(trajs)
+        model = LoadedLinearKoopman(lift, n_delays=DELAYS).fit_pairs(P)
         n_lift, K = model.n_basis_, model.n_snapshots_
     else:
-        P = snapshot_pairs(trajs, DELAYS)
         g = lift.bind(P.x.shape[1])
         Phi = np.hstack([load_lift(g(P.x), P.w), P.u])
         np.linalg.lstsq(Phi, g(P.x_next), rcond=None)
