@@ -200,9 +200,10 @@ class ThreeLinkArm:
         :meth:`simulate_batch` (0.43 ms per sample for 16 trials together).
     jit : bool, default False
         Compile the model functions CVODES calls to C with the system compiler (CasADi's ``shell``
-        JIT, needs ``gcc``/``cc``): measured 4x faster :meth:`simulate_batch` and 1.7x faster
-        single trials, after 1-6 s of compilation per arm and per batch size. Worth it only for
-        long runs.
+        JIT, needs ``gcc``/``cc``), once per arm and per number of stacked trials. Measured on the
+        12,000-sample Ch. 3.2 dataset: 1.45 s CPU instead of 5.4 s, plus about 4.3 s of compiler
+        CPU; it pays off only when an arm simulates much more than that (or repeats the same batch
+        shape).
 
     Attributes
     ----------
