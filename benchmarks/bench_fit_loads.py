@@ -103,6 +103,7 @@ def main() -> None:
     full = PAIRS // 10 if args.quick else PAIRS
     runs = [("softkoop", full // 10), ("softkoop", full), ("lstsq", full)]
     rows = []
+    load0 = os.getloadavg()[0]   # other work on a shared machine slows every row alike
     for method, pairs in runs:
         out = subprocess.run([sys.executable, __file__, "--worker", method, str(pairs)],
                              capture_output=True, text=True)
@@ -112,7 +113,8 @@ def main() -> None:
             rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
         print(f"  ran {method} at {pairs:,} pairs", file=sys.stderr, flush=True)
     print(f"# Load-aware EDMD (Ch. 5.3 size) on {platform.node()} ({platform.processor() or platform.machine()}, "
-          f"{os.cpu_count()} cores), Python {platform.python_version()}")
+          f"{os.cpu_count()} cores), Python {platform.python_version()}, "
+          f"load average {load0:.1f} before the runs and {os.getloadavg()[0]:.1f} after")
     print(f"{'method':<10}{'pairs':>9}{'lifts':>7}{'time [s]':>10}{'peak [MB]':>11}{'vs lstsq':>10}")
     ref = next((r for r in rows if r.get("method") == "lstsq" and "error" not in r), None)
     for r in rows:
