@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validation import as_matrix
 from ..koopman import BilinearKoopman, LinearKoopman, NonlinearKoopman
 from ..snapshots import SnapshotPairs
 from ..trajectory import Trajectory
@@ -94,8 +95,6 @@ class _Loaded:
         """``M (k, n, p + 1)`` and ``b (k, n)`` with ``y+ = M [1; w] + b`` for states ``x (k, n_x)``
         and inputs ``u (k, m)`` (the rows of 5.3, 5.9 and 5.16)."""
         self._check_fitted()
-        from .._validation import as_matrix
-
         x = as_matrix("x", x, cols=self.n_state_vars_)
         u = as_matrix("u", u, cols=self.n_inputs_, rows=x.shape[0])
         return self._response(x, u)
