@@ -195,3 +195,18 @@ def test_known_load_controller_needs_a_load():
     ctrl = KLMPC(model, 3, w=[0.2])
     ctrl.set_load([0.4])
     np.testing.assert_allclose(ctrl.inner.A, model.matrices([0.4])[0])
+
+
+def test_observer_average_as_printed_in_algorithm_8():
+    plant = LoadedPlant(p=1, seed=2)
+    model = LoadedLinearKoopman(sk.Monomials(1)).fit(_data(plant))
+    tr = plant.trajectory(np.array([0.5]), 30, np.random.default_rng(0))
+    obs = LoadObserver(model, n_window=4, n_update=3, n_average=4, w0=[-1.0], average="steps")
+    out = [obs.step(tr.y[k], None if k == 0 else tr.u[k - 1]) for k in range(10)]
+    raw = np.array([e.w for e in obs.estimates])
+    # k = 3: mean(w'[0], w_bar[2], w_bar[1], w_bar[0]) with w_bar[0..2] = w0 (only 3 steps so far)
+    np.testing.assert_allclose(out[3], (raw[0] - 3.0) / 4)
+    # k = 6: mean(w'[1], w_bar[5], w_bar[4], w_bar[3], w_bar[2]) = mean(w'[1], 3 x w_bar[3], w0)
+    np.testing.assert_allclose(out[6], (raw[1] + 3 * out[3] - 1.0) / 5)
+    with pytest.raises(ValueError, match="average"):
+        LoadObserver(model, 4, 3, average="median")

@@ -6,9 +6,11 @@ At every step the observer records the newest output and the input applied befor
 of that new estimate and the previous ``N_r`` estimates (fewer at the start); between updates the
 estimate is held. Until the first estimate, the estimate is ``w0``.
 
-The thesis's Algorithm 8 writes the average over ``w_bar[k-1] .. w_bar[k-N_r]``; its text
-("the average of the new load estimate and the previous N_r load estimates") is what is
-implemented: the mean over the raw window estimates ``w'[j - N_r] .. w'[j]``.
+The thesis's text ("the average of the new load estimate and the previous N_r load estimates")
+and its Algorithm 8 (``mean(w'[j], w_bar[k-1], ..., w_bar[k-N_r])``, the previous *per-step*
+estimates) differ; both are offered: ``average="estimates"`` (default) is the mean over the raw
+window estimates ``w'[j - N_r] .. w'[j]``, ``average="steps"`` is Algorithm 8 as printed (the
+values held between updates count once per step; fewer at the start).
 """
 from __future__ import annotations
 
@@ -44,6 +46,8 @@ class LoadObserver:
         Fewest one-step pairs an estimate may use while the window fills.
     pin_constant : bool, default True
         See :mod:`softkoop.loads.estimation`.
+    average : {"estimates", "steps"}, default "estimates"
+        What the new estimate is averaged with (see the module docstring).
 
     Attributes
     ----------
@@ -58,7 +62,11 @@ class LoadObserver:
     """
 
     def __init__(self, model: Any, n_window: int, n_update: int, n_average: int = 0, *, w0: Any = None,
-                 bounds: Any = None, min_pairs: int = 1, pin_constant: bool = True) -> None:
+                 bounds: Any = None, min_pairs: int = 1, pin_constant: bool = True,
+                 average: str = "estimates") -> None:
+        if average not in ("estimates", "steps"):
+            raise ValueError(f"average: expected 'estimates' or 'steps', received {average!r}")
+        self.average = average
         self.model = model
         self.n_window = check_int("n_window", n_window, 1)
         self.n_update = check_int("n_update", n_update, 1)
@@ -78,6 +86,7 @@ class LoadObserver:
         self._y: deque = deque(maxlen=L)
         self._u: deque = deque(maxlen=L - 1)
         self.w = self._w0.copy()
+        self._w_steps: deque = deque(maxlen=max(self.n_average, 1))
         self.k = 0
         self.update_steps: list[int] = []
         self.estimates: list[LoadEstimate] = []
@@ -96,7 +105,11 @@ class LoadObserver:
                                 pin_constant=self.pin_constant)
             self.estimates.append(est)
             self.update_steps.append(self.k)
-            recent = [e.w for e in self.estimates[-(self.n_average + 1):]]
+            if self.average == "estimates":
+                recent = [e.w for e in self.estimates[-(self.n_average + 1):]]
+            else:
+                recent = [est.w] + (list(self._w_steps) if self.n_average else [])
             self.w = np.mean(recent, axis=0)
+        self._w_steps.append(self.w.copy())
         self.k += 1
         return self.w.copy()
