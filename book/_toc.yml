@@ -14,6 +14,7 @@ parts:
   - caption: Control under load
     chapters:
       - file: ch5_2_loads_three_link
+      - file: ch5_3_payload
   - caption: Running on hardware
     chapters:
       - file: hw_running_on_hardware

@@ -324,9 +324,15 @@ def svd_reduce(base: Any, X: Any, *, rank: int | None = None, threshold: float |
                          f"rank={rank!r}, threshold={threshold!r}")
     X = as_matrix("X", X, cols=base.n_vars)
     n_keep = base.n_vars if n_keep is None else check_int("n_keep", n_keep, 0)
-    rest = base(X)[:, n_keep:]
-    # The right singular vectors of Upsilon are the eigenvectors of Upsilon^T Upsilon.
-    s2, V = np.linalg.eigh(rest.T @ rest)
+    # The right singular vectors of Upsilon are the eigenvectors of Upsilon^T Upsilon, accumulated
+    # chunk by chunk so that memory does not grow with the number of snapshots.
+    n_rest = base.n_features - n_keep
+    gram = np.zeros((n_rest, n_rest))
+    chunk = max(256, (1 << 25) // (8 * base.n_features))
+    for s0 in range(0, X.shape[0], chunk):
+        rest = base(X[s0:s0 + chunk])[:, n_keep:]
+        gram += rest.T @ rest
+    s2, V = np.linalg.eigh(gram)
     order = np.argsort(s2)[::-1]
     s = np.sqrt(np.clip(s2[order], 0.0, None))
     V = V[:, order]

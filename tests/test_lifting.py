@@ -225,3 +225,17 @@ def test_reduced_lift_jacobian_symbolic_and_round_trip():
     back = lift_from_dict(json.loads(json.dumps(red.to_dict())))
     np.testing.assert_allclose(back(X), red(X), rtol=0, atol=0)
     assert back.feature_names == ["x1", "x2", "x3", "h1", "h2", "h3", "h4"]
+
+
+def test_one_sample_path_equals_the_batch_path():
+    """A controller lifts one sample per step through the table-of-powers path; it must agree."""
+    import numpy as np
+
+    from softkoop.lifting import Monomials
+
+    for lift in (Monomials(3, n_vars=4, center=[0.1, -0.2, 0.0, 0.3], scale=[1.0, 2.0, 0.5, 1.5]),
+                 Monomials(4, n_vars=3), Monomials(2, n_vars=5, constant=False)):
+        X = np.random.default_rng(6).uniform(-1, 1, (5, lift.n_vars))
+        batch = lift(X)
+        for k in range(5):
+            np.testing.assert_allclose(lift(X[k]), batch[k], rtol=1e-13, atol=1e-14)

@@ -239,19 +239,6 @@ def test_bad_shapes_and_horizons_raise():
         assert ctl.step(np.zeros(N), np.zeros((NH + 1, 2))).status is SolveStatus.OPTIMAL
 
 
-def test_single_sample_lift_matches_the_lift():
-    from softkoop.lifting import Monomials
-    from softkoop.mpc._fastlift import single_sample_lift
-
-    lift = Monomials(3, n_vars=4, center=[0.1, -0.2, 0.0, 0.3], scale=[1.0, 2.0, 0.5, 1.5])
-    fast = single_sample_lift(lift, 4)
-    assert fast is not lift
-    x = np.random.default_rng(6).uniform(-1, 1, 4)
-    np.testing.assert_allclose(fast(x), lift(x), rtol=1e-13, atol=1e-14)
-    other = lambda v: np.concatenate([v, v ** 2])                   # noqa: E731
-    assert single_sample_lift(other, 4) is other                    # no exponent table: used as is
-
-
 def test_observe_applied_replaces_the_last_input_in_the_rate_penalty_and_history():
     import numpy as np
     import pytest

@@ -16,7 +16,6 @@ import numpy as np
 
 from .._validation import as_vector
 from ..mpc import KBMPC, KMPC, MPCResult, MPCWeights
-from ..mpc._fastlift import single_sample_lift
 from ..snapshots import embed
 from .lifting import check_load
 from .observer import LoadObserver
@@ -65,7 +64,7 @@ class KLMPC:
                         solver_settings=solver_settings)
         self._w_init = None if w is None else model.check_load(w)
         self.estimating = observer is not None
-        self._lift = single_sample_lift(model.lift_, model.n_state_vars_)
+        self._lift = model.lift_  # Monomials evaluates one sample from a table of powers
         self.n_rebuilds, self.rebuild_time = 0, 0.0
         self.reset()
 
