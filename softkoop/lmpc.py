@@ -95,8 +95,10 @@ def subspace_mpc(model: Any, horizon: int, weights: MPCWeights = MPCWeights(), *
     weights : MPCWeights
         Cost weights as for K-MPC.
     n_past : int, optional
-        Past samples of the state estimator; default the smallest ``L`` with ``(L + 1) n >= 2 nx``
-        (twice the samples needed for observability, to average out measurement noise).
+        Past samples ``L`` of the state estimator (``(L + 1) n >= nx`` for observability); default
+        the horizon, so the estimate averages noise over as many samples as the plan looks ahead.
+        A short window passes measurement noise into the state estimate (on the simulated laser arm,
+        L = 3 made L-MPC oscillate, L = 20 tracked well).
     u_bounds, output_selection, solver_settings
         As :class:`softkoop.mpc.KMPC`.
 
@@ -107,7 +109,10 @@ def subspace_mpc(model: Any, horizon: int, weights: MPCWeights = MPCWeights(), *
     """
     Aa, Ba, Ca = augmented_matrices(model)
     n, nx = Ca.shape[0], Aa.shape[0] - 1
-    L = max(1, int(np.ceil(2 * nx / n)) - 1) if n_past is None else check_int("n_past", n_past, 1)
+    L = check_int("horizon", horizon, 1) if n_past is None else check_int("n_past", n_past, 1)
+    if (L + 1) * n < nx:
+        raise ValueError(f"n_past: expected (n_past + 1) * n_outputs >= {nx} states for an observable "
+                         f"window, received n_past={L} with n_outputs={n}")
     return KMPC.from_matrices(Aa, Ba, Ca, horizon, weights, lift=WindowStateEstimator(model, L), n_delays=L,
                               Ts=getattr(model, "Ts_", None), output_selection=output_selection,
                               u_bounds=u_bounds, solver_settings=solver_settings)

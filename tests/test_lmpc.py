@@ -69,6 +69,21 @@ def test_lmpc_tracks_a_set_point_on_the_identified_plant(model):
     assert np.linalg.norm(C @ x + OFF - target) < 1e-3
 
 
+def test_too_short_estimator_window_is_refused(model):
+    with pytest.raises(ValueError, match="n_past"):
+        subspace_mpc(model, 10, MPCWeights(running=1.0, rate=1e-3), n_past=0)
+
+
+def test_single_output_needs_a_window_as_long_as_the_state(model):
+    one = SubspaceModel(order=3)
+    rng = np.random.default_rng(3)
+    u = rng.uniform(0, 1, (1500, 2))
+    one.fit(Trajectory(0.1 * np.arange(1500), simulate(u)[:, :1], u))
+    with pytest.raises(ValueError, match="observable"):
+        subspace_mpc(one, 10, MPCWeights(running=1.0, rate=1e-3), n_past=1)
+    assert subspace_mpc(one, 10, MPCWeights(running=1.0, rate=1e-3)).n_delays == 10   # default: the horizon
+
+
 def test_unfitted_model_is_refused():
     with pytest.raises(RuntimeError, match="fit"):
         augmented_matrices(SubspaceModel())
