@@ -8,9 +8,11 @@ parts:
   - caption: Data-driven modeling
     chapters:
       - file: ch3_2_three_link
+      - file: ch3_3_soft_arm
   - caption: Model-based control
     chapters:
       - file: ch4_2_mpc_three_link
+      - file: ch4_3_soft_arm_mpc
   - caption: Control under load
     chapters:
       - file: ch5_2_loads_three_link
