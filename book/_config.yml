@@ -35,10 +35,10 @@ sphinx:
     - sphinx.ext.napoleon
   config:
     html_static_path: ["_widgets"]
-    # served from _static/ of the built site; every chapter page sits at the book's top level
+    # paths relative to _static/ of the built site (files from book/_widgets)
     nb_ipywidgets_js:
-      "_static/require.js": {}
-      "_static/embed-amd.js": {}
+      "require.js": {}
+      "embed-amd.js": {}
     mathjax_path: "tex-svg-full.js"
     autodoc_member_order: bysource
     autodoc_typehints: none

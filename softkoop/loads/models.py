@@ -163,7 +163,12 @@ class LoadedLinearKoopman(_LoadedLifted, LinearKoopman):
         ``A(w) = sum_i [1; w]_i A_w_[i]``.
     A_ : ndarray (N, N)
         ``A(0)``.
-    B_ : ndarray (N, m);  C_ : (n, N);  n_loads_ : p;  state_dim_ : N
+    B_ : ndarray (N, m)
+    C_ : ndarray (n, N)
+    n_loads_ : int
+        Load dimension p.
+    state_dim_ : int
+        Lifted dimension N.
     """
 
     _array_attrs = ("A_w_", "B_")
@@ -196,7 +201,13 @@ class LoadedBilinearKoopman(_LoadedLifted, BilinearKoopman):
 
     Attributes
     ----------
-    A_w_ : (p + 1, N, N);  H_w_ : (m, p + 1, N, N);  B_ : (N, m);  A_ = A(0);  H_ = H(0)
+    A_w_ : ndarray (p + 1, N, N)
+    H_w_ : ndarray (m, p + 1, N, N)
+    B_ : ndarray (N, m)
+    A_ : ndarray (N, N)
+        ``A(0)``.
+    H_ : ndarray (m, N, N)
+        ``H(0)``.
     """
 
     _array_attrs = ("A_w_", "B_", "H_w_")
