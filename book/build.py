@@ -11,6 +11,7 @@ Usage: ``python book/build.py [--fast] [--only NAME ...] [--no-execute] [--no-ht
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import time
@@ -39,6 +40,10 @@ def main() -> int:
     ap.add_argument("--no-html", action="store_true", help="execute (and write results) but do not build the HTML")
     args = ap.parse_args()
 
+    # the thesis's public data: a local copy beside the checkout (as in the tests) unless set
+    shared = ROOT.parent / "shared" / "data"
+    if "SOFTKOOP_DATA" not in os.environ and shared.is_dir():
+        os.environ["SOFTKOOP_DATA"] = str(shared)
     listed = toc_files()
     present = sorted(p.stem for p in NOTEBOOKS.glob("*.ipynb"))
     missing = [n for n in present if n not in listed]

@@ -429,3 +429,29 @@ def test_argument_errors_name_the_argument():
         ContinuousKoopman(vector_field="exact").fit(tr)
     with pytest.raises(ValueError, match=r"z: expected shape \(3,\)"):
         BilinearKoopman(Monomials(1)).fit(tr).input_matrix(np.zeros(4))
+
+
+def test_continuous_realization_drops_repeated_basis_functions_before_the_logarithm():
+    """With the input held at zero, every u-term of the basis is a zero column; kept in K they would
+    give zero eigenvalues and no real logarithm (3.44). They are dropped and F is still recovered."""
+    import numpy as np
+    from scipy.linalg import expm
+
+    from softkoop import ContinuousKoopman, Monomials, Trajectory
+
+    Ac = np.array([[-0.4, 1.0], [-1.0, -0.3]])
+    Ts, T = 0.1, 200
+    Ad = expm(Ac * Ts)
+    rng = np.random.default_rng(2)
+    trajs = []
+    for _ in range(3):
+        y = np.zeros((T, 2))
+        y[0] = rng.normal(size=2)
+        for k in range(T - 1):
+            y[k + 1] = Ad @ y[k]
+        trajs.append(Trajectory(np.arange(T) * Ts, y, np.zeros((T, 1))))
+    model = ContinuousKoopman(Monomials(1)).fit(trajs)
+    assert model.keep_.tolist() == [True, True, False, True]      # y1, y2, u (zero), constant
+    np.testing.assert_allclose(model.vector_field_at([0.3, -0.2], [0.0]), Ac @ [0.3, -0.2], atol=1e-8)
+    f = model.casadi_vector_field()
+    np.testing.assert_allclose(np.asarray(f([0.3, -0.2], [0.0])).ravel(), Ac @ [0.3, -0.2], atol=1e-8)

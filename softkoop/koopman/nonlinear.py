@@ -128,8 +128,13 @@ class ContinuousKoopman(_OutputInputLift):
 
     Attributes
     ----------
-    K_ : ndarray (N, N)   Koopman matrix, ``psi(b, u) ~ K_^T psi(a, u)``.
-    G_ : ndarray (N, N)   Generator of (3.44).
+    K_ : ndarray (N', N')
+        Koopman matrix over the basis functions kept, ``psi(b, u) ~ K_^T psi(a, u)``.
+    G_ : ndarray (N', N')
+        Generator of (3.44).
+    keep_ : ndarray of bool, shape (N,)
+        Basis functions kept: one that repeats another on the data (a duplicate column, e.g. a
+        constant input times the constant) would give K a zero row and eigenvalue, and no logarithm.
 
     Raises
     ------
@@ -138,12 +143,17 @@ class ContinuousKoopman(_OutputInputLift):
         exists (the thesis's caveat after 3.44): collect more data or change the basis.
     """
 
-    _array_attrs = ("K_", "G_")
+    _array_attrs = ("K_", "G_", "keep_")
 
     def __init__(self, lift: Any = None, vector_field: str = "lstsq", lam: float = 0.0,
                  normalize: bool = True, chunk_size: int | None = None, rcond: float = 1e-13) -> None:
         super().__init__(lift, 0, lam, normalize, chunk_size, rcond)
         self.vector_field = vector_field
+
+    def _after_load(self) -> None:
+        super()._after_load()
+        if self.keep_ is None:
+            self.keep_ = np.ones(self.lift_.n_features, dtype=bool)
 
     def _config(self) -> dict:
         cfg = super()._config()
@@ -153,10 +163,15 @@ class ContinuousKoopman(_OutputInputLift):
     def _fit_pairs(self, pairs: SnapshotPairs) -> None:
         if self.vector_field not in ("lstsq", "output"):
             raise ValueError(f"vector_field: expected 'lstsq' or 'output', received {self.vector_field!r}")
-        N = self.lift_.n_features
-        K, _, _ = self._regress(pairs, lambda x, u, w: self._psi(x, u), lambda xn, u, w: self._psi(xn, u), N, N)
-        self.K_ = K
-        self.G_ = generator(K, self.Ts)
+        N, n = self.lift_.n_features, self.n_outputs_
+        K, _, dropped = self._regress(pairs, lambda x, u, w: self._psi(x, u),
+                                      lambda xn, u, w: self._psi(xn, u), N, N)
+        if dropped[:n].any():
+            raise ValueError(f"data: expected every output to vary independently, received outputs "
+                             f"{np.flatnonzero(dropped[:n]).tolist()} constant or repeating another")
+        self.keep_ = ~dropped
+        self.K_ = K[np.ix_(self.keep_, self.keep_)]
+        self.G_ = generator(self.K_, self.Ts)
         self.state_dim_ = self.n_state_vars_
 
     def vector_field_at(self, y: Any, u: Any) -> np.ndarray:
@@ -170,10 +185,10 @@ class ContinuousKoopman(_OutputInputLift):
         v = np.concatenate([y, u])
         n = self.n_outputs_
         with np.errstate(over="ignore", invalid="ignore"):
-            rhs = self.G_.T @ self.lift_(v)
+            rhs = self.G_.T @ self.lift_(v)[self.keep_]
             if self.vector_field == "output":
                 return rhs[:n]
-            J = self.lift_.jacobian(v)[:, :n]
+            J = self.lift_.jacobian(v)[self.keep_, :n]
         if not (np.all(np.isfinite(rhs)) and np.all(np.isfinite(J))):
             return np.full(n, np.inf)
         return np.linalg.lstsq(J, rhs, rcond=None)[0]
@@ -186,7 +201,7 @@ class ContinuousKoopman(_OutputInputLift):
         n, m = self.n_outputs_, self.n_inputs_
         y, u = ca.SX.sym("y", n), ca.SX.sym("u", m)
         v = ca.vertcat(y, u)
-        psi = self.lift_.symbolic(v)
+        psi = self.lift_.symbolic(v)[np.flatnonzero(self.keep_).tolist()]
         rhs = ca.mtimes(ca.DM(self.G_.T), psi)
         if self.vector_field == "output":
             f = rhs[:n]

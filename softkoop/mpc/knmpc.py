@@ -273,6 +273,9 @@ class KNMPC(RecedingHorizon):
             self._lam_g0 = np.asarray(sol["lam_g"]).ravel()
         X = w[:self._nX].reshape(n_x, Nh + 1, order="F")
         u_plan = w[self._nX:].reshape(m, Nh, order="F").T.copy()
+        if self.u_bounds is not None:
+            # interior-point iterates may sit a hair outside their bounds (IPOPT's bound relaxation)
+            np.clip(u_plan, self.u_bounds[0], self.u_bounds[1], out=u_plan)
         y_pred = (self._Cr @ X).T
         cost = float(sol["f"]) if status is not SolveStatus.FALLBACK else float(self._cost_fn(w, P))
         return self._finish(u_plan, y_pred, cost, status, t0, msg)
