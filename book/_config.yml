@@ -47,3 +47,4 @@ sphinx:
     napoleon_use_rtype: false
     suppress_warnings: ["mystnb.unknown_mime_type"]
     nb_merge_streams: true
+    myst_heading_anchors: 2

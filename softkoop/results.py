@@ -113,30 +113,37 @@ def read_results(path: str | os.PathLike) -> list[dict]:
     return rows
 
 
-def _fmt(v: Any) -> str:
+def _fmt(v: Any, unit: str = "") -> str:
     if v is None:
         return "–"
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    return str(v).replace("|", "\\|")
+    text = f"{v:.4g}" if isinstance(v, float) else str(v)
+    if unit and isinstance(v, (int, float)) and not isinstance(v, bool):
+        text += f" {unit}"
+    return text.replace("|", "\\|")
 
 
 def scorecard_markdown(paths: Sequence[str | os.PathLike]) -> str:
-    """One Markdown table of every row of every results file, grouped by chapter."""
+    """One Markdown page: a summary per chapter, then every row of every results file."""
     verdict = {True: "holds", False: "**does not hold**", None: "n/a"}
+    chapters = [(Path(p).stem, read_results(p)) for p in sorted(paths, key=str)]
     lines = ["# Scorecard", "",
              "Every number below was measured by executing the chapter notebooks in full mode "
-             "(`make book`). *thesis* is the value or claim of Bruder (2020); *ours* is what this "
-             "package measured; *verdict* says whether the thesis's claim holds in our measurement.", ""]
-    counts = {True: 0, False: 0, None: 0}
-    for p in sorted(paths, key=str):
-        rows = read_results(p)
-        lines += [f"## {Path(p).stem}", "", "| id | claim | thesis | ours | unit | verdict |",
-                  "|---|---|---|---|---|---|"]
+             "(`make book`). *Thesis* is the value or claim of Bruder (2020); *ours* is what this "
+             "package measured; the verdict says whether the thesis's claim holds in our measurement "
+             "(n/a: a measured value with no claim to judge, e.g. one cell of a table).", "",
+             "| chapter | holds | does not hold | n/a |", "|---|---|---|---|"]
+    total = {True: 0, False: 0, None: 0}
+    for name, rows in chapters:
+        c = {k: sum(r["holds"] is k for r in rows) for k in (True, False, None)}
+        for k in c:
+            total[k] += c[k]
+        lines.append(f"| [{name}](#{name}) | {c[True]} | {c[False]} | {c[None]} |")
+    lines.append(f"| **all** | **{total[True]}** | **{total[False]}** | **{total[None]}** |")
+    lines.append("")
+    for name, rows in chapters:
+        lines += [f"## {name}", "", "| verdict | claim | thesis | ours |", "|---|---|---|---|"]
         for r in rows:
-            counts[r["holds"]] += 1
-            lines.append(f"| `{r['id']}` | {_fmt(r['description'])} | {_fmt(r['thesis'])} | {_fmt(r['ours'])} "
-                         f"| {_fmt(r['unit'])} | {verdict[r['holds']]} |")
+            lines.append(f"| {verdict[r['holds']]} | {_fmt(r['description'])} <br>`{r['id']}` "
+                         f"| {_fmt(r['thesis'], r['unit'])} | {_fmt(r['ours'], r['unit'])} |")
         lines.append("")
-    lines.insert(4, f"Totals: {counts[True]} hold, {counts[False]} do not hold, {counts[None]} not applicable.\n")
     return "\n".join(lines)

@@ -14,7 +14,9 @@ def test_write_read_roundtrip(tmp_path):
     assert [r["id"] for r in rows] == ["a", "b"]
     assert rows[0]["ours"] == 2.0
     md = scorecard_markdown([p])
-    assert "**does not hold**" in md and "| `b` |" in md
+    assert "| **does not hold** | claim (3.1) <br>`a` | 1 m | 2 m |" in md
+    assert "| n/a | d <br>`b` | text | 3 |" in md
+    assert "| [chx](#chx) | 0 | 1 | 1 |" in md
 
 
 def test_bad_rows(tmp_path):
