@@ -31,6 +31,18 @@ def toc_files() -> list[str]:
     return [c["file"] for part in toc.get("parts", []) for c in part.get("chapters", [])]
 
 
+def _hide_injected_parameters(path: Path) -> None:
+    """The cell papermill injects (machine paths) is not shown in the book."""
+    import nbformat
+
+    nb = nbformat.read(path, as_version=4)
+    for cell in nb.cells:
+        tags = cell.metadata.get("tags", [])
+        if "injected-parameters" in tags and "remove-cell" not in tags:
+            cell.metadata["tags"] = tags + ["remove-cell"]
+    nbformat.write(nb, path)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fast", action="store_true", help="execute notebooks in their fast mode (a quick look)")
@@ -63,6 +75,7 @@ def main() -> int:
                 cwd=str(NOTEBOOKS), kernel_name="python3", progress_bar=False,
                 execution_timeout=3600,
             )
+            _hide_injected_parameters(BOOK / f"{name}.ipynb")
             print(f"[book] {name}: {time.perf_counter() - t0:.1f} s", flush=True)
     if args.no_html:
         return 0
