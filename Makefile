@@ -25,7 +25,8 @@ test: $(STAMP)
 
 ## Speed and scale tables (not tests).
 bench: $(STAMP)
-	for b in benchmarks/bench_*.py; do $(PY) $$b || exit 1; done
+	$(PY) -m pip install --quiet -r benchmarks/requirements.txt
+	for b in benchmarks/bench_*.py; do echo "== $$b"; $(PY) -W ignore $$b || exit 1; done
 
 clean:
 	rm -rf book/_build book/chapters book/scorecard.md
