@@ -16,11 +16,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
-import resource
-import subprocess
 import sys
 import time
+
+from _common import rss_mb, run_worker
 
 CASES = {
     "a": dict(n=6, m=3, d=0, pairs=12_000, degree=3, kind="bilinear"),
@@ -50,10 +51,6 @@ def _data(n, m, d, pairs, seed=0):
     return trajs
 
 
-def _rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-
 def worker(case: str, method: str, quick: bool) -> dict:
     import numpy as np
 
@@ -65,7 +62,7 @@ def worker(case: str, method: str, quick: bool) -> dict:
         c["pairs"] //= 10
     trajs = _data(c["n"], c["m"], c["d"], c["pairs"])
     cls = sk.BilinearKoopman if c["kind"] == "bilinear" else sk.LinearKoopman
-    base = _rss_mb()
+    base = rss_mb()
     t0 = time.perf_counter()
     if method == "softkoop":
         model = cls(sk.Monomials(c["degree"]), n_delays=c["d"]).fit(trajs)
@@ -82,7 +79,7 @@ def worker(case: str, method: str, quick: bool) -> dict:
         np.linalg.lstsq(Phi, Gn, rcond=None)
         n_lift = Phi.shape[1]
     dt = time.perf_counter() - t0
-    return {"case": case, "method": method, "time_s": dt, "peak_mb": _rss_mb() - base, "n_lift": n_lift,
+    return {"case": case, "method": method, "time_s": dt, "peak_mb": rss_mb() - base, "n_lift": n_lift,
             "pairs": sum(len(t) - c["d"] - 1 for t in trajs)}
 
 
@@ -97,15 +94,11 @@ def main() -> None:
     runs = [("a", "softkoop"), ("a", "lstsq"), ("b", "softkoop"), ("b", "lstsq"), ("c", "softkoop")]
     rows = []
     for case, method in runs:
-        cmd = [sys.executable, __file__, "--worker", case, method] + (["--quick"] if args.quick else [])
-        out = subprocess.run(cmd, capture_output=True, text=True)
-        if out.returncode != 0:
-            rows.append({"case": case, "method": method, "error": out.stderr.strip().splitlines()[-1]})
-        else:
-            rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        row = run_worker(__file__, [case, method] + (["--quick"] if args.quick else []))
+        rows.append({"case": case, "method": method, **row})
         print(f"  ran {case}/{method}", file=sys.stderr, flush=True)
     print(f"# EDMD fit benchmark on {platform.node()} ({platform.processor() or platform.machine()}, "
-          f"{__import__('os').cpu_count()} cores), Python {platform.python_version()}")
+          f"{os.cpu_count()} cores), Python {platform.python_version()}")
     print(f"{'case':<5}{'method':<10}{'pairs':>9}{'lifts':>7}{'time [s]':>10}{'peak [MB]':>11}{'vs lstsq':>10}")
     base = {r["case"]: r for r in rows if r.get("method") == "lstsq" and "error" not in r}
     for r in rows:

@@ -16,10 +16,10 @@ import argparse
 import json
 import os
 import platform
-import resource
-import subprocess
 import sys
 import time
+
+from _common import rss_mb, run_worker
 
 PAIRS, N_OUT, N_IN, DELAYS, RANK = 325_732, 9, 9, 1, 84
 PAYLOADS = (0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3)
@@ -65,10 +65,6 @@ def _lift(trajs):
     return sk.lifting.svd_reduce(base, x[::10], rank=RANK)
 
 
-def _rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-
 def worker(method: str, pairs: int) -> dict:
     import numpy as np
 
@@ -78,7 +74,7 @@ def worker(method: str, pairs: int) -> dict:
     trajs = _data(pairs)
     lift = _lift(trajs)
     P = snapshot_pairs(trajs, DELAYS)      # the data: built before the memory baseline
-    base = _rss_mb()
+    base = rss_mb()
     t0 = time.perf_counter()
     if method == "softkoop":
         model = LoadedLinearKoopman(lift, n_delays=DELAYS).fit_pairs(P)
@@ -88,7 +84,7 @@ def worker(method: str, pairs: int) -> dict:
         Phi = np.hstack([load_lift(g(P.x), P.w), P.u])
         np.linalg.lstsq(Phi, g(P.x_next), rcond=None)
         n_lift, K = Phi.shape[1], len(P)
-    return {"method": method, "time_s": time.perf_counter() - t0, "peak_mb": _rss_mb() - base,
+    return {"method": method, "time_s": time.perf_counter() - t0, "peak_mb": rss_mb() - base,
             "n_lift": n_lift, "pairs": K}
 
 
@@ -105,12 +101,7 @@ def main() -> None:
     rows = []
     load0 = os.getloadavg()[0]   # other work on a shared machine slows every row alike
     for method, pairs in runs:
-        out = subprocess.run([sys.executable, __file__, "--worker", method, str(pairs)],
-                             capture_output=True, text=True)
-        if out.returncode != 0:
-            rows.append({"method": method, "pairs": pairs, "error": out.stderr.strip().splitlines()[-1]})
-        else:
-            rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+        rows.append({"method": method, "pairs": pairs, **run_worker(__file__, [method, str(pairs)])})
         print(f"  ran {method} at {pairs:,} pairs", file=sys.stderr, flush=True)
     print(f"# Load-aware EDMD (Ch. 5.3 size) on {platform.node()} ({platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} cores), Python {platform.python_version()}, "
