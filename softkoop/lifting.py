@@ -23,7 +23,13 @@ import numpy as np
 
 from ._validation import as_array, as_matrix, check_int
 
-__all__ = ["Monomials", "ReducedLift", "svd_reduce", "n_monomials", "lift_from_dict"]
+__all__ = ["Monomials", "ReducedLift", "svd_reduce", "n_monomials", "chunk_rows", "lift_from_dict"]
+
+
+def chunk_rows(n_features: int, budget_bytes: int = 1 << 25) -> int:
+    """Samples to lift at a time so that one chunk of lifted rows takes about ``budget_bytes``
+    (32 MB by default, at least 256 rows): memory stays independent of the number of samples."""
+    return max(256, budget_bytes // (8 * n_features))
 
 
 def n_monomials(n_vars: int, degree: int) -> int:
@@ -328,7 +334,7 @@ def svd_reduce(base: Any, X: Any, *, rank: int | None = None, threshold: float |
     # chunk by chunk so that memory does not grow with the number of snapshots.
     n_rest = base.n_features - n_keep
     gram = np.zeros((n_rest, n_rest))
-    chunk = max(256, (1 << 25) // (8 * base.n_features))
+    chunk = chunk_rows(base.n_features)
     for s0 in range(0, X.shape[0], chunk):
         rest = base(X[s0:s0 + chunk])[:, n_keep:]
         gram += rest.T @ rest

@@ -9,7 +9,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from .._validation import as_matrix, as_vector, check_int, check_positive
-from ..lifting import Monomials, lift_from_dict
+from ..lifting import Monomials, chunk_rows, lift_from_dict
 from ..regression import GramAccumulator, solve_normal
 from ..snapshots import SnapshotPairs, embed, snapshot_pairs, state_dim, state_names
 from ..trajectory import Trajectory
@@ -90,8 +90,7 @@ class KoopmanModel:
         """Chunked least squares of ``target(x_next, u, w)`` on ``regressor(x, u, w)``."""
         acc = GramAccumulator(n_feat, n_targ)
         K = len(pairs)
-        # default: about 32 MB of lifted rows at a time, so memory does not grow with K
-        chunk = self.chunk_size or max(256, (1 << 25) // (8 * n_feat))
+        chunk = self.chunk_size or chunk_rows(n_feat)
         for s in range(0, K, chunk):
             sl = slice(s, min(K, s + chunk))
             w = None if pairs.w is None else pairs.w[sl]
