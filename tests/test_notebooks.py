@@ -5,8 +5,6 @@ One test per notebook in ``notebooks/``. The notebook's ``parameters`` cell must
 """
 from __future__ import annotations
 
-import json
-import os
 from pathlib import Path
 
 import nbformat

@@ -17,7 +17,6 @@ import numpy as np
 from .._validation import as_vector
 from ..mpc import KBMPC, KMPC, MPCResult, MPCWeights
 from ..snapshots import embed
-from .lifting import check_load
 from .observer import LoadObserver
 
 __all__ = ["KLMPC", "KLBMPC"]

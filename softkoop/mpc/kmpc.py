@@ -127,7 +127,7 @@ class KMPC(RecedingHorizon):
 
     def _build_fixed(self) -> None:
         Gamma, GammaE = self._gamma(self.B)
-        Nh, m, p, N = self.horizon, self.n_inputs, self.n_ref, self.state_dim
+        Nh, m, p = self.horizon, self.n_inputs, self.n_ref
         self._Gamma = Gamma
         GtQ2 = Gamma.T @ self._Qbar2
         self._H = self.qp.hessian(GtQ2, Gamma)
