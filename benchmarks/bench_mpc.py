@@ -103,12 +103,15 @@ def bare_daqp(calls):
     return np.array(times)
 
 
-def run_linear(ctl, A, B, ref, z0, steps, bilinear_H=None):
-    """Closed loop on the model itself; returns the wall time of each ``ctl.step`` call."""
+def run_linear(ctl, A, B, ref, z0, steps, bilinear_H=None, log=None):
+    """Closed loop on the model itself; returns the wall time of each ``ctl.step`` call (and appends
+    each step's ``(z, window)`` to ``log`` if given)."""
     z, times = z0.copy(), []
     Nh = ctl.horizon
     for k in range(steps):
         win = ref[np.minimum(np.arange(k + 1, k + 1 + Nh), len(ref) - 1)]
+        if log is not None:
+            log.append((z.copy(), win))
         t0 = time.perf_counter()
         res = ctl.step(z, win)
         times.append(time.perf_counter() - t0)
@@ -119,21 +122,52 @@ def run_linear(ctl, A, B, ref, z0, steps, bilinear_H=None):
     return np.array(times)
 
 
+def floor_kmpc(ctl, log):
+    """Per-step time of the least a K-MPC step written in Python must do on the same states: ``f`` from
+    ``[z0; r]`` (one concatenation, one matrix-vector product), one finiteness check, DAQP
+    ``update + solve``, the projection of the plan onto the box and the copy of the first input; no
+    argument checks, no result object. The controller's distance to this row is its own overhead;
+    this row's distance to "bare" is work any wrapper has to do."""
+    import math
+    Mf, H, lo, hi, m = ctl._Mf, ctl._H, ctl.qp.lo, ctl.qp.hi, ctl.n_inputs
+    A0 = np.zeros((0, Mf.shape[0]))
+    model, times = None, []
+    for z, win in log:
+        t0 = time.perf_counter()
+        f = Mf @ np.concatenate((z, win.ravel()))
+        if not math.isfinite(f.dot(f)):
+            raise ValueError("non-finite f")
+        if model is None:
+            model = daqp.Model()
+            model.setup(H, f, A0, hi, lo)
+        else:
+            model.update(f=f)
+        x = model.solve()[0]
+        np.minimum(x, hi, out=x)
+        np.maximum(x, lo, out=x)
+        x[:m].copy()
+        times.append(time.perf_counter() - t0)
+    return np.array(times)
+
+
 def stats(t, skip=5):
     t = np.asarray(t)[skip:] * 1e3       # ms; the first steps include setup
     return np.median(t), np.percentile(t, 95)
 
 
-def _interleaved(run, repeats):
-    """Median per-step time of the controller and of bare DAQP on the same calls, ``repeats`` times
-    alternately (so that both see the same machine load); the lowest median of each is kept."""
-    ours, bare = [], []
+def _interleaved(run, repeats, floor=None):
+    """Median per-step time of the controller and of bare DAQP on the same calls (and of ``floor(ctl,
+    log)`` if given), ``repeats`` times alternately (so that all see the same machine load); the
+    lowest median of each is kept."""
+    ours, bare, low = [], [], []
     for _ in range(repeats):
-        t, calls = run()
+        t, calls, ctl, log = run()
         ours.append(t)
         bare.append(bare_daqp(calls))
+        if floor is not None:
+            low.append(floor(ctl, log))
     pick = lambda ts: min(ts, key=lambda t: np.median(t[5:]))
-    return pick(ours), pick(bare)
+    return pick(ours), pick(bare), (pick(low) if low else None)
 
 
 def bench_kmpc(N, m, Nh, steps, seed, label, repeats=3):
@@ -142,10 +176,12 @@ def bench_kmpc(N, m, Nh, steps, seed, label, repeats=3):
 
     def run():
         ctl = KMPC.from_matrices(A, B, C, Nh, W, u_bounds=(-1.0, 1.0))
-        rec = Recorder(ctl._solver)
-        return run_linear(ctl, A, B, reference(steps + Nh + 1, 2, seed), np.zeros(N), steps), rec.calls
-    t, tb = _interleaved(run, repeats)
-    return [(label, "softkoop KMPC.step", *stats(t)), (label, "bare daqp.Model", *stats(tb))], (A, B, C, W)
+        rec, log = Recorder(ctl._solver), []
+        t = run_linear(ctl, A, B, reference(steps + Nh + 1, 2, seed), np.zeros(N), steps, log=log)
+        return t, rec.calls, ctl, log
+    t, tb, tf = _interleaved(run, repeats, floor_kmpc)
+    return [(label, "softkoop KMPC.step", *stats(t)), (label, "bare daqp.Model", *stats(tb)),
+            (label, "floor: f, update+solve, projection", *stats(tf))], (A, B, C, W)
 
 
 def bench_kbmpc(N, m, Nh, steps, seed, label, repeats=3):
@@ -156,8 +192,9 @@ def bench_kbmpc(N, m, Nh, steps, seed, label, repeats=3):
     def run():
         ctl = KBMPC.from_matrices(A, B, C, Nh, W, H=H, u_bounds=(-1.0, 1.0))
         rec = Recorder(ctl._solver)
-        return run_linear(ctl, A, B, reference(steps + Nh + 1, 2, seed), np.zeros(N), steps, bilinear_H=H), rec.calls
-    t, tb = _interleaved(run, repeats)
+        t = run_linear(ctl, A, B, reference(steps + Nh + 1, 2, seed), np.zeros(N), steps, bilinear_H=H)
+        return t, rec.calls, ctl, None
+    t, tb, _ = _interleaved(run, repeats)
     return [(label, "softkoop KBMPC.step", *stats(t)), (label, "bare daqp.Model (H and f updated)", *stats(tb))]
 
 
@@ -300,11 +337,14 @@ def main() -> None:
     for prob, impl, med, p95 in rows:
         print(f"{prob:<{w}}  {impl:<{v}}  {med:9.4f}  {p95:9.4f}")
     base = {prob: (impl, med) for prob, impl, med, _ in rows if impl.startswith("bare")}
+    floor = {prob: (impl, med) for prob, impl, med, _ in rows if impl.startswith("floor")}
     json_rows = []
-    print("\nratio of the controller's median step to its bare solver's median (target <= 1.5x):")
+    print("\nratio of the controller's median step to its bare solver's median (target <= 1.5x), and of the "
+          "least a Python step does (floor) to the same bare solver:")
     for prob, impl, med, p95 in rows:
-        if impl.startswith("softkoop") and prob in base:
-            print(f"  {prob}: {med / base[prob][1]:.2f}x")
+        if (impl.startswith("softkoop") or impl.startswith("floor")) and prob in base:
+            vs_floor = f", {med / floor[prob][1]:.2f}x the floor" if prob in floor and impl.startswith("softkoop") else ""
+            print(f"  {prob}, {impl}: {med / base[prob][1]:.2f}x bare{vs_floor}")
             json_rows.append({"case": f"{prob}: {impl}", "ours_s": med / 1e3, "p95_s": p95 / 1e3,
                               "baseline_s": base[prob][1] / 1e3, "baseline_name": base[prob][0]})
     json_rows.append({"case": updates[1][0] + ": set_model + step", "ours_s": updates[1][2] / 1e3,

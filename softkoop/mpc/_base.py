@@ -116,16 +116,21 @@ class RecedingHorizon:
         self.last_result = res
         return res
 
-    def _finish_lazy(self, u_plan: np.ndarray, evaluate, t0: float) -> MPCResult:
-        """As :meth:`_finish` for an optimal plan whose predictions and cost ``evaluate()`` computes on
-        access (:class:`LazyMPCResult`). The solver meets the box bounds only to its tolerance (DAQP:
-        about 1e-6 beyond them), so the plan is projected onto the box in place before use."""
-        if self.u_bounds is not None:
-            np.clip(u_plan, self.u_bounds[0], self.u_bounds[1], out=u_plan)
-        u = u_plan[0].copy()
+    def _finish_lazy(self, U: np.ndarray, evaluate, args: tuple, t0: float,
+                     box: tuple[np.ndarray, np.ndarray] | None) -> MPCResult:
+        """As :meth:`_finish` for an optimal plan ``U`` (Nh m,) whose predictions and cost
+        ``evaluate(*args)`` computes on access (:class:`LazyMPCResult`). The solver meets the box bounds only to its
+        tolerance (DAQP: about 1e-6 beyond them), so ``U`` is projected in place onto ``box``, the
+        stacked ``(lo, hi)`` of the horizon (or ``None`` without bounds), before use."""
+        if box is not None:
+            np.minimum(U, box[1], out=U)
+            np.maximum(U, box[0], out=U)
+        m = self.n_inputs
+        u = U[:m].copy()
+        u_plan = U.reshape(self.horizon, m)
         self._u_prev = u
         self._u_plan = u_plan
         self._history.record_input(u)
-        res = LazyMPCResult(u, u_plan, evaluate, SolveStatus.OPTIMAL, time.perf_counter() - t0)
+        res = LazyMPCResult(u, u_plan, evaluate, args, SolveStatus.OPTIMAL, time.perf_counter() - t0)
         self.last_result = res
         return res

@@ -118,6 +118,7 @@ class KBMPC(KMPC):
         rows, cols = self._idx
         self._flat_idx = rows * m + cols
         self._q2 = None if self.qp._qdiag is None else (2.0 * self.qp._qdiag)[:, None]
+        self._eval_consts = (self._Phi, self.Cr, self.qp, N, (Nh + 1, p))
 
     def _qp_data(self, zr: np.ndarray):
         N = self.state_dim
@@ -134,16 +135,18 @@ class KBMPC(KMPC):
         return f, QG.T @ Gamma + self.qp.H_u, GammaE if GammaE is not None else self._A_qp
 
     def _evaluator(self, zr: np.ndarray, U: np.ndarray, fval: float, u_prev: np.ndarray):
-        Phi, Gamma, Cr, qp, N = self._Phi, self._Gamma, self.Cr, self.qp, self.state_dim
-        shape = (self.horizon + 1, self.n_ref)
-
-        def evaluate():
-            z0, r = zr[:N], zr[N:]
-            e_free = Phi @ z0 - r
-            y_pred = np.concatenate([Cr @ z0, e_free + r + Gamma @ U]).reshape(shape)
-            return y_pred, qp.cost_from_fval(fval, e_free, u_prev)
-        return evaluate
+        return _evaluate_bilinear, (self._eval_consts, self._Gamma, zr, U, fval, u_prev)
 
     def _predict(self, z0: np.ndarray, U: np.ndarray) -> np.ndarray:
         Yr = self._Phi @ z0 + self._Gamma @ U
         return np.concatenate([self.Cr @ z0, Yr]).reshape(self.horizon + 1, self.n_ref)
+
+
+def _evaluate_bilinear(consts, Gamma: np.ndarray, zr: np.ndarray, U: np.ndarray, fval: float,
+                       u_prev: np.ndarray):
+    """``(y_pred, cost)`` of K-BMPC plan ``U`` with this step's input map ``Gamma`` (4.9)."""
+    Phi, Cr, qp, N, shape = consts
+    z0, r = zr[:N], zr[N:]
+    e_free = Phi @ z0 - r
+    y_pred = np.concatenate([Cr @ z0, e_free + r + Gamma @ U]).reshape(shape)
+    return y_pred, qp.cost_from_fval(fval, e_free, u_prev)

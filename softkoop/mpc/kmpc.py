@@ -108,6 +108,11 @@ class KMPC(RecedingHorizon):
         self._z_shape = (N,)
         self._ref_shape = (self.horizon, p)
         self._idx = toeplitz_index(Nh, p, m)
+        qp = self.qp
+        # per-step constants of the fast path in step()
+        self._L_prev = qp.L_prev if qp.has_rate else None
+        self._box = (qp.lo, qp.hi) if qp.has_box else None
+        self._fixed_bounds = (qp.hi, qp.lo) if qp.has_box else (self._empty, self._empty)
         self._Qbar2 = 2.0 * self.qp.Qbar
         cons = check_constraints(constraints, n, m)
         self.constraints = cons
@@ -192,19 +197,16 @@ class KMPC(RecedingHorizon):
         # y_pred = Psi @ [z0; U]
         self._Psi = np.block([[self.Cr, np.zeros((p, Nh * m))], [self._Phi, Gamma]])
         self._A_qp = GammaE if GammaE is not None else np.zeros((0, Nh * m))
+        self._eval_consts = (self._Me, self._Psi, self.qp, self.state_dim, (Nh + 1, p))
 
     def _qp_data(self, zr: np.ndarray):
         """``(f without the rate term, H or None if unchanged, A_qp)`` for ``zr = [z0; r]``."""
         return self._Mf @ zr, None, self._A_qp
 
     def _evaluator(self, zr: np.ndarray, U: np.ndarray, fval: float, u_prev: np.ndarray):
-        """``evaluate() -> (y_pred, cost)`` of this step's plan, from this step's data only."""
-        Me, Psi, qp, N, shape = self._Me, self._Psi, self.qp, self.state_dim, (self.horizon + 1, self.n_ref)
-
-        def evaluate():
-            y_pred = (Psi @ np.concatenate((zr[:N], U))).reshape(shape)
-            return y_pred, qp.cost_from_fval(fval, Me @ zr, u_prev)
-        return evaluate
+        """``(evaluate, args)`` with ``evaluate(*args) -> (y_pred, cost)`` of this step's plan, from this
+        step's data only (``_build_fixed`` replaces, never changes, the matrices in ``_eval_consts``)."""
+        return _evaluate_linear, (self._eval_consts, zr, U, fval, u_prev)
 
     def _predict(self, z0: np.ndarray, U: np.ndarray) -> np.ndarray:
         """Tracked outputs ``C_ref y[0..Nh]`` (Nh + 1, n_ref) of plan ``U`` from ``z0``."""
@@ -276,20 +278,26 @@ class KMPC(RecedingHorizon):
         zr = np.concatenate((z0, r))                 # a copy: the lazy result may read it later
         f, H, A_qp = self._qp_data(zr)
         u_prev = self._u_prev
-        if self.qp.has_rate:
-            f -= self.qp.L_prev @ u_prev
+        if self._L_prev is not None:
+            f -= self._L_prev @ u_prev
         if not math.isfinite(f.dot(f)) and not np.isfinite(f).all():   # (the dot may overflow)
             raise ValueError("x or reference: expected finite values (and a finite lifted state), "
                              "received NaN or infinite entries")
-        bu, bl = self._bounds(z0)
+        bu, bl = self._fixed_bounds if self.constraints is None else self._bounds(z0)
         if H is None and (self._H_changed or self._solver.needs_setup):
             H, self._H_changed = self._H, False
         U, flag, fval = self._solver.solve(H, f, A_qp, bu, bl)
         if U is not None:
-            return self._finish_lazy(U.reshape(self.horizon, self.n_inputs),
-                                     self._evaluator(zr, U, fval, u_prev), t0)
+            return self._finish_lazy(U, *self._evaluator(zr, U, fval, u_prev), t0, self._box)
         msg = f"DAQP exitflag {flag}"
         U = self._fallback_plan(msg).ravel()
         y_pred = self._predict(z0, U)
         cost = self.qp.cost(U, y_pred[1:].ravel(), r, u_prev)
         return self._finish(U.reshape(self.horizon, self.n_inputs), y_pred, cost, SolveStatus.FALLBACK, t0, msg)
+
+
+def _evaluate_linear(consts, zr: np.ndarray, U: np.ndarray, fval: float, u_prev: np.ndarray):
+    """``(y_pred, cost)`` of K-MPC plan ``U`` from ``zr = [z0; r]`` (see ``KMPC._evaluator``)."""
+    Me, Psi, qp, N, shape = consts
+    y_pred = (Psi @ np.concatenate((zr[:N], U))).reshape(shape)
+    return y_pred, qp.cost_from_fval(fval, Me @ zr, u_prev)

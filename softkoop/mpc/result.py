@@ -75,21 +75,21 @@ class LazyMPCResult(MPCResult):
     """An :class:`MPCResult` whose ``y_pred`` and ``cost`` are computed on first access.
 
     The condensed controllers (K-MPC, K-BMPC) return it, so that a loop that only applies ``u``
-    does not pay for the predictions: ``evaluate() -> (y_pred, cost)`` holds that step's data
-    (copies, so later steps or :meth:`~softkoop.mpc.KMPC.set_model` do not change it) and runs
-    once. In every other respect it is the frozen :class:`MPCResult` (equality, repr, fields).
+    does not pay for the predictions: ``evaluate(*args) -> (y_pred, cost)`` runs once, on that
+    step's data ``args`` (copies, or arrays that later steps and :meth:`~softkoop.mpc.KMPC.set_model`
+    replace rather than change). In every other respect it is the frozen :class:`MPCResult` (equality, repr, fields).
     """
 
-    def __init__(self, u: np.ndarray, u_plan: np.ndarray, evaluate, status: SolveStatus, solve_time: float,
-                 message: str = "") -> None:
+    def __init__(self, u: np.ndarray, u_plan: np.ndarray, evaluate, args: tuple, status: SolveStatus,
+                 solve_time: float, message: str = "") -> None:
         d = self.__dict__
         d["u"], d["u_plan"], d["status"], d["solve_time"], d["message"] = u, u_plan, status, solve_time, message
-        d["_evaluate"] = evaluate
+        d["_evaluate"], d["_args"] = evaluate, args
 
     def _value(self, i: int):
         d = self.__dict__
         if "_values" not in d:
-            y_pred, cost = d["_evaluate"]()
+            y_pred, cost = d["_evaluate"](*d["_args"])
             d["_values"] = (y_pred, float(cost))
         return d["_values"][i]
 
