@@ -9,10 +9,10 @@ file per 5,000-sample trajectory, fitted
 Wall time includes reading the files (and, for Dask, the two passes and the merge; the cluster start-up
 is reported apart). Peak memory: the single process's peak RSS growth; for Dask, each worker's peak RSS
 (its whole process), which should not grow with the number of files. ``--scale`` runs a fraction of the
-data (default 0.02 of 10x case b, 65,000 pairs: the full 3.25 M pairs take tens of minutes on a shared
-2-core machine); a second, doubled size for dask-2 shows whether worker memory stays flat.
+data (default 1: all 3.25 M pairs, 650 files); half the size is run first (single and dask-2), so that
+the two dask-2 rows show whether worker memory stays flat as the data doubles.
 
-Usage: ``python benchmarks/bench_distributed.py [--factor 10] [--scale 0.02]``. Writes
+Usage: ``python benchmarks/bench_distributed.py [--factor 10] [--scale 1]``. Writes
 results/bench_distributed.json.
 """
 from __future__ import annotations
@@ -78,7 +78,7 @@ def worker(method: str, tmp: str) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--factor", type=float, default=10.0, help="multiple of case b's 325,000 pairs")
-    ap.add_argument("--scale", type=float, default=0.02, help="fraction of factor x 325,000 pairs to run")
+    ap.add_argument("--scale", type=float, default=1.0, help="fraction of factor x 325,000 pairs to run")
     ap.add_argument("--worker", nargs=2, metavar=("METHOD", "TMP"))
     args = ap.parse_args()
     if args.worker:
@@ -86,7 +86,7 @@ def main() -> None:
         return
     pairs = int(325_000 * args.factor * args.scale)
     rows = []
-    for size, methods in ((pairs, ("single", "dask-1", "dask-2")), (2 * pairs, ("single", "dask-2"))):
+    for size, methods in ((pairs // 2, ("single", "dask-2")), (pairs, ("single", "dask-1", "dask-2"))):
         with tempfile.TemporaryDirectory() as tmp:
             files = _write_files(Path(tmp), size)
             for m in methods:
