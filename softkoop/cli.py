@@ -15,9 +15,24 @@ COMMAND --help`` prints a minimal one. Every value is checked before the rig is 
 (:mod:`softkoop.hardware.config`): a wrong one is reported by key with what was expected and
 received.
 
-Exit status: 0 completed; 2 stopped by a fault (or no valid measurement at start); 64 a
-configuration error; 128 + n on signal n (130 SIGINT, 143 SIGTERM, 129 SIGHUP). The rig is in its
-safe state in every case.
+Exit status (``collect`` and ``run``; the rig is in its safe state in every case):
+
+=====  =====================================================================================
+0      completed: every tick ran and used the controller's answer (overruns, deadline misses
+       and one-off measurement or acknowledgement faults may be counted in the log line)
+2      stopped by a fault (a persistent one, a device error, no valid measurement at start);
+       argparse also exits 2 on a command-line usage error
+3      completed with faults: every tick ran, but the controller's answer was invalid (zero
+       applied) or the controller raised (previous plan applied) on at least one tick
+64     a configuration error (nothing was started); also a bad ``fit``/``evaluate``/``recording``
+       argument
+130    SIGINT (128 + 2)
+143    SIGTERM (128 + 15)
+129    SIGHUP (128 + 1)
+=====  =====================================================================================
+
+``fit``, ``evaluate`` and ``recording export`` exit 0 on success and 64 on a bad argument. An
+unexpected exception exits 1 with a traceback.
 """
 from __future__ import annotations
 
@@ -31,11 +46,25 @@ from pathlib import Path
 from .hardware.config import (ConfigError, check_output, check_section, check_tables, load_config,
                               load_reference, loop_settings)
 
-__all__ = ["main", "load_config", "collect", "run", "ConfigError", "EXIT_FAULT", "EXIT_CONFIG"]
+__all__ = ["main", "load_config", "collect", "run", "ConfigError", "EXIT_FAULT", "EXIT_COMPLETED_WITH_FAULTS",
+           "EXIT_CONFIG", "EXIT_STATUS_HELP"]
 
 log = logging.getLogger("softkoop.cli")
 
-EXIT_FAULT, EXIT_CONFIG = 2, 64
+EXIT_FAULT, EXIT_COMPLETED_WITH_FAULTS, EXIT_CONFIG = 2, 3, 64
+
+#: the exit statuses, as ``softkoop --help`` and ``softkoop collect/run --help`` print them
+EXIT_STATUS_HELP = f"""\
+exit status (the rig is in its safe state in every case):
+  0    completed: every tick ran and used the controller's answer
+  {EXIT_FAULT}    stopped by a fault (persistent fault, device error, no valid measurement at start),
+       or a command-line usage error
+  {EXIT_COMPLETED_WITH_FAULTS}    completed with faults: on at least one tick the controller's answer was invalid
+       (zero applied) or the controller raised (previous plan applied)
+  {EXIT_CONFIG}   a configuration error (nothing was started)
+  130  SIGINT, 143 SIGTERM, 129 SIGHUP (128 + signal number)
+  1    an unexpected error (traceback)
+"""
 
 EXAMPLES = {
     "collect": """\
@@ -260,12 +289,12 @@ def _evaluate(args) -> int:
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="softkoop", description=__doc__.split("\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
-                                     epilog="minimal configurations:\n\n" + "\n".join(
+                                     epilog=EXIT_STATUS_HELP + "\nminimal configurations:\n\n" + "\n".join(
                                          f"softkoop {k} CONFIG.toml\n{v}" for k, v in EXAMPLES.items()))
     sub = parser.add_subparsers(dest="command", required=True)
     for name, helptext in (("collect", "randomized ramp-and-hold data collection"),
                            ("run", "a saved model and K-MPC / K-BMPC / K-NMPC on a rig")):
-        p = sub.add_parser(name, help=helptext, description=helptext, epilog="minimal CONFIG:\n" + EXAMPLES[name],
+        p = sub.add_parser(name, help=helptext, description=helptext, epilog=EXIT_STATUS_HELP + "\nminimal CONFIG:\n" + EXAMPLES[name],
                            formatter_class=argparse.RawDescriptionHelpFormatter)
         p.add_argument("config", help="TOML configuration file")
         p.add_argument("--duration", type=float, help="override loop.duration (s)")
@@ -334,10 +363,13 @@ def main(argv: list[str] | None = None) -> int:
         signum = getattr(exc, "signum", signal.SIGINT)
         log.error("interrupted (%s): the rig was put in its safe state", signal.Signals(signum).name)
         return 128 + int(signum)
-    if report.status is not LoopStatus.COMPLETED:
-        log.error("%s", report.message)
-        return EXIT_FAULT
-    return 0
+    if report.status is LoopStatus.COMPLETED:
+        return 0
+    if report.status is LoopStatus.COMPLETED_WITH_FAULTS:
+        log.warning("%s (exit status %d)", report.message, EXIT_COMPLETED_WITH_FAULTS)
+        return EXIT_COMPLETED_WITH_FAULTS
+    log.error("%s", report.message)
+    return EXIT_FAULT
 
 
 if __name__ == "__main__":  # pragma: no cover

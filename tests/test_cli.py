@@ -94,6 +94,24 @@ def test_reference_files_are_checked(tmp_path):
         load_reference("run.reference", tmp_path / "missing.npy")
 
 
+@pytest.mark.parametrize("argv", [[], ["collect"], ["run"]], ids=["softkoop", "collect", "run"])
+def test_every_exit_status_is_documented_in_the_help_and_the_module_docstring(argv, capsys):
+    import re
+
+    import softkoop.cli as cli
+
+    with pytest.raises(SystemExit) as exc:
+        main([*argv, "--help"])
+    assert exc.value.code == 0
+    help_text = capsys.readouterr().out
+    codes = {0, cli.EXIT_FAULT, cli.EXIT_COMPLETED_WITH_FAULTS, cli.EXIT_CONFIG, 130, 143, 129}
+    assert len(codes) == 7                                   # no two outcomes share a status
+    for code in codes:
+        assert re.search(rf"^  {code}\b", help_text, re.M) or f" {code} SIG" in help_text, code
+        assert re.search(rf"^{code}\s", cli.__doc__, re.M), code
+    assert "completed with faults" in help_text and "completed with faults" in cli.__doc__
+
+
 def test_help_shows_a_minimal_toml_per_command_and_python_m_works():
     out = subprocess.run([sys.executable, "-m", "softkoop", "--help"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0

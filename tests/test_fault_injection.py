@@ -213,6 +213,75 @@ def test_rows3_4_malformed_answers_apply_zero_with_cmd_invalid(answer, threaded)
     assert rep.status is LoopStatus.FAULT and rep.fault & Fault.CMD_INVALID and rep.fault & Fault.TOO_MANY_ERRORS
 
 
+@pytest.mark.timeout(30)
+@pytest.mark.parametrize("threaded", [False, True], ids=["inline", "threaded"])
+@pytest.mark.parametrize("once", ["None", "u complex", "raises"])
+def test_row3_a_one_off_bad_answer_completes_with_faults_in_the_status(once, threaded):
+    bad = RuntimeError("solver crashed") if once == "raises" else MALFORMED[once]
+    loop, rig = sim_loop(Scripted(lambda i: bad if i == 4 else ok(2.0)),
+                         LoopSettings(watchdog_thread=False, threaded_controller=threaded, solve_budget=10.0))
+    with loop:
+        rep = loop.run(n_ticks=12)
+    sent = np.array(rig.output.history)
+    assert rep.ticks == 12 and rep.fault == Fault.NONE                  # ran to its end ...
+    assert rep.status is LoopStatus.COMPLETED_WITH_FAULTS                # ... and the status says so
+    name = "CONTROLLER_ERROR" if once == "raises" else "CMD_INVALID"
+    assert rep.faults[name] == 1 and f"{name} x1" in rep.message and rep.message.startswith("completed with faults")
+    if once == "raises":
+        assert np.allclose(sent[4], 2.0)                                 # the previous plan, shifted
+    else:
+        assert np.all(sent[4] == 0.0) and "last invalid answer:" in rep.message   # zero, never the real part
+    assert np.allclose(sent[5:12], 2.0)                                  # and the next answers are used again
+
+
+@pytest.mark.timeout(30)
+def test_row3_a_clean_run_is_completed_without_faults():
+    loop, rig = sim_loop(Scripted(lambda i: ok(2.0)))
+    with loop:
+        rep = loop.run(n_ticks=12)
+    assert rep.status is LoopStatus.COMPLETED and rep.message == "completed" and rep.fault == Fault.NONE
+    assert not rep.faults["CMD_INVALID"] and not rep.faults["CONTROLLER_ERROR"]
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("once", [None, "invalid", "raises"], ids=["clean", "one invalid answer", "one error"])
+def test_row3_the_cli_exit_status_tells_a_run_with_faults_from_a_clean_one(tmp_path, model_file, monkeypatch,
+                                                                           caplog, once):
+    import softkoop.cli as cli
+
+    build = cli._controller
+
+    def one_bad_answer(c, model, cal):                   # the run's K-MPC, with its 5th answer spoiled
+        ctrl = build(c, model, cal)
+        step, calls = ctrl.step, []
+
+        def spoiled(y, ref):
+            calls.append(1)
+            if len(calls) == 5 and once == "raises":
+                raise RuntimeError("solver crashed")
+            res = step(y, ref)
+            return None if len(calls) == 5 and once == "invalid" else res
+
+        ctrl.step = spoiled
+        return ctrl
+
+    monkeypatch.setattr(cli, "_controller", one_bad_answer)
+    np.save(tmp_path / "ref.npy", np.zeros((50, 6)))
+    cfg = tmp_path / "run.toml"
+    cfg.write_text(RUN.format(loop="", model=model_file.as_posix(), ref=(tmp_path / "ref.npy").as_posix(),
+                              out=(tmp_path / "r.sqlite").as_posix()))
+    code = main(["run", str(cfg), "--no-progress"])
+    if once is None:
+        assert code == 0 and "completed with faults" not in caplog.text
+    else:
+        assert code == cli.EXIT_COMPLETED_WITH_FAULTS == 3
+        name = "CMD_INVALID" if once == "invalid" else "CONTROLLER_ERROR"
+        assert f"completed with faults: {name} x1" in caplog.text and "exit status 3" in caplog.text
+    rows = read_recording(tmp_path / "r.sqlite")
+    assert rows["seq"].size == 20                        # 1 s at the model's 20 Hz: every tick ran
+    assert bool(int(rows["fault"][4]) & (Fault.CMD_INVALID | Fault.CONTROLLER_ERROR)) == (once is not None)
+
+
 # -- rows 7, 8, 9: motion capture ---------------------------------------------------------------------------------
 def wait_for(pred, timeout=5.0):
     t = time.monotonic() + timeout

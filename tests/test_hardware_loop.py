@@ -176,6 +176,10 @@ def test_controller_overrun_applies_the_shifted_previous_plan(threaded, tmp_path
         rep = loop.run(n_ticks=8)
     rec.close()
     assert rep.faults["OVERRUN"] >= 1
+    if not threaded:      # one overrun (threaded, the fake clock runs on while the 0.2 s solve blocks 3 ticks)
+        # overruns alone leave the status COMPLETED (a loaded host overruns once in a while), counted in the message
+        assert rep.status is LoopStatus.COMPLETED
+        assert rep.message == "completed (OVERRUN x1: the shifted previous plan applied)"
     row5 = rig.output.history[5]
     assert np.allclose(row5, ctrl.plans[4][1])            # plan of tick 4, shifted by one period
     from softkoop.hardware import read_recording
@@ -188,7 +192,8 @@ def test_controller_exception_falls_back_to_the_previous_plan():
     loop, rig, ctrl = make(script={3: "raise"})
     with loop:
         rep = loop.run(n_ticks=6)
-    assert rep.status is LoopStatus.COMPLETED and rep.faults["CONTROLLER_ERROR"] == 1
+    assert rep.status is LoopStatus.COMPLETED_WITH_FAULTS and rep.faults["CONTROLLER_ERROR"] == 1
+    assert rep.message == "completed with faults: CONTROLLER_ERROR x1"
     assert np.allclose(rig.output.history[3], ctrl.plans[2][1])
 
 

@@ -10,10 +10,14 @@ falls back to the previous plan shifted to the current tick when the controller 
 raises, passes the command through the :class:`~softkoop.hardware.SafetyFilter`, writes it,
 checks the acknowledged value, and records the row. ``max_consecutive_errors`` ticks in a row
 with a controller error, an overrun, an invalid command or a stale measurement stop the run with
-``TOO_MANY_ERRORS``. A :class:`~softkoop.hardware.Watchdog` zeroes the pressures when the
-heartbeat or the measurements go stale. ``safe_state()`` is called in ``finally``: after every
-run, on every exception and on SIGINT (``KeyboardInterrupt``; the CLI turns SIGTERM and SIGHUP
-into one too).
+``TOO_MANY_ERRORS``. A run that reaches its last tick ends ``COMPLETED``, or
+``COMPLETED_WITH_FAULTS`` if on any tick the controller's answer was invalid or the controller
+raised (:data:`~softkoop.hardware.settings.CONTROLLER_FAULTS`); overruns alone leave it
+``COMPLETED`` (a loaded host overruns once in a while, and the shifted plan is the designed answer)
+and are counted in the report and its message. A :class:`~softkoop.hardware.Watchdog` zeroes the
+pressures when the heartbeat or the measurements go stale. ``safe_state()`` is called in
+``finally``: after every run, on every exception and on SIGINT (``KeyboardInterrupt``; the CLI
+turns SIGTERM and SIGHUP into one too).
 
 The controller meets :class:`softkoop.mpc.Controller` (checked at construction): ``step(y,
 reference_window) -> result`` with ``result.u (m,)``, optionally ``result.u_plan (Nh, m)``,
@@ -39,7 +43,7 @@ from ._threads import DaemonWorker, close_quietly
 from .clock import MonotonicClock
 from .interfaces import HardwareFault
 from .safety import Fault, SafetyFilter
-from .settings import PERSISTENT, LoopReport, LoopSettings, LoopStatus
+from .settings import CONTROLLER_FAULTS, PERSISTENT, LoopReport, LoopSettings, LoopStatus
 from .watchdog import Watchdog
 
 __all__ = ["LoopSettings", "LoopStatus", "LoopReport", "ControlLoop"]
@@ -61,6 +65,19 @@ class _Run:
     consec_err: int = 0
     consec_noack: int = 0
     problem: str | None = None
+
+
+def _completion(run: _Run) -> tuple[LoopStatus, str]:
+    """Status and message of a run that reached its last tick (see :data:`CONTROLLER_FAULTS`)."""
+    counted = {n: run.counts[n] for n in ("CMD_INVALID", "CONTROLLER_ERROR", "OVERRUN") if run.counts[n]}
+    text = ", ".join(f"{n} x{c}" for n, c in counted.items())
+    if any(run.counts[f.name] for f in Fault if f and f in CONTROLLER_FAULTS):
+        message = f"completed with faults: {text}"
+        if run.problem:
+            message += f" (last invalid answer: {run.problem})"
+        log.warning(message)
+        return LoopStatus.COMPLETED_WITH_FAULTS, message
+    return LoopStatus.COMPLETED, f"completed ({text}: the shifted previous plan applied)" if counted else "completed"
 
 
 class ControlLoop:
@@ -364,9 +381,7 @@ class ControlLoop:
                     break
                 k += 1
             if status is LoopStatus.COMPLETED:
-                errors = {n: run.counts[n] for n in ("CMD_INVALID", "CONTROLLER_ERROR", "OVERRUN") if run.counts[n]}
-                if errors:
-                    message = "completed with faults: " + ", ".join(f"{n} x{c}" for n, c in errors.items())
+                status, message = _completion(run)
         except KeyboardInterrupt as exc:
             name = getattr(exc, "signal_name", "SIGINT")
             status, stop_fault, message = LoopStatus.INTERRUPTED, Fault.INTERRUPTED, f"interrupted ({name})"
