@@ -71,6 +71,24 @@ def test_write_is_acknowledged_with_the_sequence_number(regulator, firmware):
 
 
 @pytest.mark.timeout(30)
+def test_the_firmware_logs_each_command_with_its_read_time(regulator, firmware):
+    t0 = time.monotonic()
+    regulator.write(np.array([1.0, 2.0, 3.0]), 1)
+    regulator.write(np.zeros(3), 2)                  # an all-zero set frame counts as a zero command
+    t1 = time.monotonic()
+    regulator.safe_state()                            # a zero frame
+    log = [e for e in firmware.received if e[0] >= t0]      # (opening the port may have sent a zero frame)
+    assert [(kind, seq) for _, kind, seq, _ in log][:2] == [("set", 1), ("set", 2)] and log[2][1] == "zero"
+    assert np.allclose(counts_to_volts(log[0][3]), [1.0, 2.0, 3.0], atol=1e-3)
+    assert all(t0 <= t <= time.monotonic() for t, *_ in log) and log[0][0] <= log[1][0] <= log[2][0]
+    assert firmware.time_of_zero_command_after(t0) == log[1][0]
+    assert firmware.time_of_zero_command_after(t1) == log[2][0]
+    assert firmware.time_of_zero_command_after(time.monotonic()) is None
+    with pytest.raises(ValueError, match="log_size"):
+        FakeFirmware(2, log_size=0)
+
+
+@pytest.mark.timeout(30)
 @pytest.mark.parametrize("bad", [[1e6, 0, 0], [-5, 0, 0], [np.nan, 0, 0], [1, 2]])
 def test_bad_commands_are_never_encoded(regulator, firmware, bad):
     n = firmware.frames_received

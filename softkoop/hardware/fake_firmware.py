@@ -4,7 +4,11 @@
 with pyserial exactly as it would open ``/dev/ttyACM0``. A thread on the master side decodes
 frames, holds the outputs, acknowledges, and zeroes all outputs when no valid frame has arrived
 for ``watchdog`` s (150 ms by default), as the firmware contract in ``book/hardware_protocol.md``
-requires. Faults to stage: dropped or corrupted acknowledgements, silence, a disconnect.
+requires. Faults to stage: dropped or corrupted acknowledgements, silence, a disconnect. Every
+decoded command is logged with the ``time.monotonic()`` at which its bytes were read
+(:attr:`FakeFirmware.received`), so that a test or a benchmark can time the host's reaction to an
+event from the device's side (``CLOCK_MONOTONIC`` is system-wide on Linux: a time taken in another
+process compares).
 """
 from __future__ import annotations
 
@@ -13,6 +17,7 @@ import select
 import threading
 import time
 import tty
+from collections import deque
 
 import numpy as np
 
@@ -35,6 +40,8 @@ class FakeFirmware:
         Outputs go to zero this long after the last valid frame, s.
     full_scale : float, default 10.0
         Volts at 65535 counts.
+    log_size : int, default 100000
+        Commands kept in :attr:`received` (the newest; 100000 is 2.3 h at 12 Hz).
 
     Attributes
     ----------
@@ -42,6 +49,11 @@ class FakeFirmware:
         ``(time.monotonic(), counts)`` each time the outputs changed.
     watchdog_trips : list of float
         Times the watchdog zeroed the outputs.
+    received : deque of (float, str, int, ndarray)
+        ``(t_read, kind, seq, counts)`` per decoded command, oldest first: ``t_read`` is
+        ``time.monotonic()`` (s) just after the bytes that completed the frame were read, ``kind``
+        is ``"set"`` or ``"zero"``, ``counts (n,)`` uint16 what the frame commanded (zeros for a
+        zero frame; what a set frame carried, even of the wrong length or when the DAC is stuck).
     drop_acks, corrupt_acks : int
         Number of upcoming acknowledgements to swallow / to send with a wrong CRC.
     silent : bool
@@ -51,12 +63,13 @@ class FakeFirmware:
         what is held, as the protocol requires.
     """
 
-    def __init__(self, n_channels: int, watchdog: float = 0.150, full_scale: float = 10.0):
+    def __init__(self, n_channels: int, watchdog: float = 0.150, full_scale: float = 10.0, log_size: int = 100_000):
         self.n_channels = check_int("n_channels", n_channels, 1)
         self.watchdog = check_positive("watchdog", watchdog)
         self.full_scale = check_positive("full_scale", full_scale)
         self.counts = np.zeros(self.n_channels, dtype=np.uint16)
         self.events: list[tuple[float, np.ndarray]] = []
+        self.received: deque[tuple[float, str, int, np.ndarray]] = deque(maxlen=check_int("log_size", log_size, 1))
         self.watchdog_trips: list[float] = []
         self.frames_received = 0
         self.drop_acks = 0
@@ -129,6 +142,16 @@ class FakeFirmware:
                     return te
             return t if zero_at_t else None
 
+    def time_of_zero_command_after(self, t: float) -> float | None:
+        """Read time of the first all-zero command at or after ``t`` (``time.monotonic``, s), ``None`` if none.
+
+        A zero frame or a set frame whose counts are all zero, as logged in :attr:`received`. Unlike
+        :meth:`time_of_zero_after` this is the host's command, not a watchdog trip, and it is found
+        even when the outputs were already zero.
+        """
+        with self._lock:
+            return next((tr for tr, _, _, c in self.received if tr >= t and not np.any(c)), None)
+
     # -- the firmware ------------------------------------------------------------------------------
     def _set(self, counts: np.ndarray) -> None:
         if self.stuck_volts is not None:
@@ -159,10 +182,16 @@ class FakeFirmware:
                     data = os.read(self._master, 4096)
                 except OSError:
                     data = b""
+                t_read = time.monotonic()
                 for f in self.parser.feed(data):
                     self.frames_received += 1
                     self._last_valid = time.monotonic()
                     status = STATUS_WATCHDOG_FIRED if self._tripped_since_ack else STATUS_OK
+                    if f.kind in (CMD_ZERO, CMD_SET):
+                        commanded = (np.zeros(self.n_channels, np.uint16) if f.kind == CMD_ZERO
+                                     else np.array(f.counts, np.uint16))
+                        with self._lock:
+                            self.received.append((t_read, "zero" if f.kind == CMD_ZERO else "set", f.seq, commanded))
                     if f.kind == CMD_ZERO:
                         self._set(np.zeros(self.n_channels, np.uint16))
                     elif f.kind == CMD_SET and f.counts.size == self.n_channels:
