@@ -10,14 +10,22 @@ where ``Gamma(x)`` is the ``(N (p + 1), p + 1)`` block-diagonal matrix with ``g(
 """
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Sequence
 
 import numpy as np
+from scipy.linalg import blas
 
 from .._validation import as_matrix, check_int
-from ..koopman.lifting import lift_from_dict, register_lift
+from ..koopman.lifting import ReducedLift, lift_from_dict, register_lift
+from ..koopman.regression import GramAccumulator
 
-__all__ = ["LoadDimensionError", "LoadLift", "augment_load", "check_load", "load_lift", "gamma_matrix"]
+__all__ = ["LoadDimensionError", "LoadLift", "augment_load", "check_load", "load_lift", "gamma_matrix",
+           "accumulate_load_lifted"]
+
+_LIFT_ROWS = 2048  # rows lifted per call: the lift's temporaries stay small and are reused (no fresh pages)
+_MIN_RUN = 64      # mean rows per constant-load run below which a chunk builds the full regressor
+_MAX_PARTS = 64    # per-load partial Gram matrices held before they are added to the full one
 
 
 class LoadDimensionError(ValueError):
@@ -162,3 +170,157 @@ class LoadLift:
     def to_dict(self) -> dict:
         """A JSON-able definition (the base's and p)."""
         return {"type": "LoadLift", "base": self.base.to_dict(), "n_loads": self.n_loads}
+
+
+def _lift_into(lift: Any, X: np.ndarray, out: np.ndarray) -> None:
+    """``out[:] = lift(X)``, ``_LIFT_ROWS`` rows at a time; a :class:`ReducedLift` projects straight
+    into ``out`` (no concatenated copy)."""
+    for s in range(0, X.shape[0], _LIFT_ROWS):
+        o, Xs = out[s:s + _LIFT_ROWS], X[s:s + _LIFT_ROWS]
+        if isinstance(lift, ReducedLift):
+            k, Gb = lift.n_keep, lift.base(Xs)
+            o[:, :k] = Gb[:, :k]
+            np.matmul(Gb[:, k:], lift.V, out=o[:, k:])
+        else:
+            o[:] = lift(Xs)
+
+
+def accumulate_load_lifted(pairs: Any, lift: Any, chunk: int, *, overlap: bool = True) -> GramAccumulator:
+    """Normal equations of the target ``g(x_next)`` on the load-aware regressor ``[gamma(x, w); u]``
+    (5.1-5.3), ``chunk`` pairs at a time.
+
+    The accumulator :func:`~softkoop.koopman.regression.accumulate_pairs` builds from these regressor
+    and target functions (equal up to the order of floating-point sums), for less work:
+
+    * each state is lifted once: where pair k + 1 starts at the state pair k ends in (consecutive
+      pairs of a trajectory; exact equality of the rows), the target of pair k is the lifted
+      regressor row of pair k + 1 (a view); the other targets are lifted on their own and correct ``R``
+      (a chunk of mostly non-consecutive pairs lifts all its targets on their own);
+    * the rows of a run of one load ``w`` add ``(a a^T) kron (B^T B)`` and ``a kron (B^T Y)``, with
+      ``a = [1; w]`` and ``B = [g u]`` of the run, to the Gram matrix and ``R``: ``(N + m)^2`` instead of
+      ``(N (p + 1) + m)^2`` per row. A chunk whose runs are under ``_MIN_RUN`` rows on average builds
+      the full regressor;
+    * the lifted rows go into two preallocated chunk buffers; with ``overlap`` the next chunk is lifted
+      in a helper thread while BLAS accumulates the current one.
+
+    Parameters
+    ----------
+    pairs : SnapshotPairs
+        ``x, x_next (K, n_x)``, ``u (K, m)``, ``w (K, p)``.
+    lift : lift
+        Base basis g, bound to ``n_x`` variables, ``N`` features.
+    chunk : int
+        Pairs per chunk (>= 1).
+    overlap : bool, default True
+        Lift the next chunk in a helper thread.
+
+    Returns
+    -------
+    GramAccumulator
+        ``N (p + 1) + m`` features, ``N`` targets, ``count = K``.
+    """
+    x, xn, u, W, K = pairs.x, pairs.x_next, pairs.u, pairs.w, len(pairs)
+    if W is None:
+        raise LoadDimensionError("pairs.w: expected the load of every snapshot pair, received None")
+    if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
+        raise ValueError(f"chunk: expected an integer >= 1, received {chunk!r}")
+    N, m, p = lift.n_features, u.shape[1], W.shape[1]
+    L, nb, chunk = N * (p + 1), N + m, max(1, min(int(chunk), K))
+    G, R = np.zeros((L + m, L + m), order="F"), np.zeros((L + m, N))   # of G only the upper triangle
+    parts: dict[bytes, tuple] = {}      # per load w: (a, upper Gram of [g u], [g u]^T Y)
+    bufs = [np.empty((chunk + 1, nb)) for _ in range(2 if overlap and K > chunk else 1)]
+    targets: dict[int, np.ndarray] = {}   # chunk buffers made when needed: targets lifted on their own,
+    full: dict[int, np.ndarray] = {}      # the full regressor of a chunk whose load varies
+
+    def make(s: int, slot: int) -> tuple:
+        e = min(K, s + chunk)
+        n, Z = e - s, bufs[slot]
+        brk = np.flatnonzero(~np.all(xn[s:e - 1] == x[s + 1:e], axis=1))
+        _lift_into(lift, x[s:e], Z[:n, :N])
+        Z[:n, N:] = u[s:e]
+        if brk.size > n // 2:                   # mostly not consecutive: the targets on their own
+            Y = targets.setdefault(slot, np.empty((chunk, N)))[:n]
+            _lift_into(lift, xn[s:e], Y)
+            return s, n, Y, None
+        Z[n, :N] = lift(xn[e - 1:e])[0]
+        fix = (brk, lift(xn[s + brk]) - Z[brk + 1, :N]) if brk.size else None
+        return s, n, Z[1:n + 1, :N], fix
+
+    def flush() -> None:
+        for a, Sp, Rp in parts.values():
+            Sg = np.triu(Sp[:N, :N])
+            Sg += np.triu(Sg, 1).T
+            G[:L, :L] += np.kron(np.outer(a, a), Sg)
+            G[:L, L:] += np.kron(a[:, None], Sp[:N, N:])
+            G[L:, L:] += Sp[N:, N:]
+            R[:L] += np.kron(a[:, None], Rp[:N])
+            R[L:] += Rp[N:]
+        parts.clear()
+
+    def add(s: int, n: int, Y: np.ndarray, fix: tuple | None, slot: int) -> None:
+        B, w = bufs[slot][:n], W[s:s + n]
+        cuts = np.flatnonzero(np.any(w[1:] != w[:-1], axis=1)) + 1
+        if (cuts.size + 1) * _MIN_RUN > n:      # the load varies within the chunk: the full regressor
+            Phi = full.setdefault(0, np.empty((chunk, L + m)))[:n]
+            Phi[:, :N], Phi[:, L:] = B[:, :N], B[:, N:]
+            for i in range(p):
+                np.multiply(B[:, :N], w[:, i:i + 1], out=Phi[:, (i + 1) * N:(i + 2) * N])
+            blas.dsyrk(1.0, Phi.T, beta=1.0, c=G, trans=0, overwrite_c=1)
+            R[:] += Phi.T @ Y
+        else:
+            for a0, a1 in zip(np.r_[0, cuts], np.r_[cuts, n]):
+                key = w[a0].tobytes()
+                if key not in parts:
+                    if len(parts) == _MAX_PARTS:
+                        flush()
+                    parts[key] = (np.r_[1.0, w[a0]], np.zeros((nb, nb), order="F"), np.zeros((nb, N)))
+                _, Sp, Rp = parts[key]
+                blas.dsyrk(1.0, B[a0:a1].T, beta=1.0, c=Sp, trans=0, overwrite_c=1)
+                Rp += B[a0:a1].T @ Y[a0:a1]
+        if fix is not None:
+            i, dY = fix
+            R[:] += np.hstack([load_lift(B[i, :N], w[i]), B[i, N:]]).T @ dY
+
+    starts = list(range(0, K, chunk))
+    if len(bufs) == 1:
+        for s in starts:
+            add(*make(s, 0), 0)
+    else:
+        with ThreadPoolExecutor(1, thread_name_prefix="softkoop-lift") as ex:
+            nxt = ex.submit(make, 0, 0)
+            for i, s in enumerate(starts[1:], 1):
+                cur, nxt = nxt.result(), ex.submit(make, s, i % 2)
+                add(*cur, (i - 1) % 2)
+            add(*nxt.result(), (len(starts) - 1) % 2)
+    flush()
+    if not (np.isfinite(np.diagonal(G)).all() and np.isfinite(R).all()):
+        raise ValueError("pairs: expected finite lifted data, received NaN or inf "
+                         "(check the snapshots, or lower the degree of the lift)")
+    acc = GramAccumulator(L + m, N)
+    acc.G, acc.R, acc.count, acc.weight = np.triu(G) + np.triu(G, 1).T, R, K, float(K)
+    return acc
+
+
+class _LoadLiftedPairs:
+    """Snapshot pairs that :meth:`~softkoop.koopman.KoopmanModel._regress` accumulates through
+    :func:`accumulate_load_lifted` (its ``accumulate_gram`` hook): for the regressor
+    ``[gamma(x, w); u]`` and the target ``g(x_next)`` of :class:`~softkoop.loads.LoadedLinearKoopman`.
+
+    Parameters
+    ----------
+    pairs : SnapshotPairs
+    lift : lift
+        The base basis g, bound.
+    """
+
+    def __init__(self, pairs: Any, lift: Any) -> None:
+        self.pairs, self.lift = pairs, lift
+
+    def accumulate_gram(self, regressor: Any, target: Any, n_feat: int, n_targ: int,
+                        chunk: int) -> GramAccumulator:
+        """:func:`accumulate_load_lifted` (``regressor`` and ``target`` are those it stands for)."""
+        acc = accumulate_load_lifted(self.pairs, self.lift, chunk)
+        if acc.shape != (n_feat, n_targ):
+            raise ValueError(f"n_feat, n_targ: expected {acc.shape} for this lift and load, "
+                             f"received {(n_feat, n_targ)}")
+        return acc

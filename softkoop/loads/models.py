@@ -27,7 +27,7 @@ from .._validation import as_matrix
 from ..koopman import BilinearKoopman, LinearKoopman, NonlinearKoopman
 from ..data.snapshots import SnapshotPairs
 from ..data.trajectory import Trajectory
-from .lifting import LoadDimensionError, augment_load, check_load, load_lift
+from .lifting import LoadDimensionError, _LoadLiftedPairs, augment_load, check_load, load_lift
 
 __all__ = ["LoadedLinearKoopman", "LoadedBilinearKoopman", "LoadedNonlinearKoopman"]
 
@@ -188,6 +188,14 @@ class LoadedLinearKoopman(_LoadedLifted, LinearKoopman):
         Load dimension p.
     state_dim_ : int
         Lifted dimension N.
+
+    Notes
+    -----
+    The fit accumulates the normal equations with
+    :func:`~softkoop.loads.lifting.accumulate_load_lifted`: each state is lifted once (the target of a
+    pair is the lifted regressor of the next pair of its trajectory), and the rows of one constant load
+    update the Gram matrix of ``[g; u]`` only (``(N + m)^2`` per row instead of ``(2 N + m)^2`` at
+    ``p = 1``); the model equals that of the dense least squares on ``[gamma; u]``.
     """
 
     _array_attrs = ("A_w_", "B_")
@@ -202,7 +210,11 @@ class LoadedLinearKoopman(_LoadedLifted, LinearKoopman):
         p = self._pair_loads(pairs)
         g = self.lift_
         N, m = g.n_features, self.n_inputs_
-        coef, _, _ = self._regress(pairs, lambda x, u, w: np.hstack([load_lift(g(x), w), u]),
+        # each state lifted once, rows of one load grouped (accumulate_load_lifted); distributed pairs
+        # accumulate the regressor and target functions themselves
+        own = hasattr(pairs, "accumulate_gram")
+        coef, _, _ = self._regress(pairs if own else _LoadLiftedPairs(pairs, g),
+                                   lambda x, u, w: np.hstack([load_lift(g(x), w), u]),
                                    lambda xn, u, w: g(xn), N * (p + 1) + m, N)
         self.A_w_ = np.stack([coef[i * N:(i + 1) * N].T for i in range(p + 1)])
         self.B_ = coef[N * (p + 1):].T
