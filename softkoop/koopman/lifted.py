@@ -11,6 +11,7 @@ of (3.49-3.55) (``projection=True``) and two ways to predict several steps:
 from __future__ import annotations
 
 import logging
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numpy as np
@@ -20,9 +21,115 @@ from .regression import GramAccumulator, solve_normal
 from ..data.snapshots import SnapshotPairs
 from .base import KoopmanModel
 
-__all__ = ["LinearKoopman", "BilinearKoopman"]
+__all__ = ["LinearKoopman", "BilinearKoopman", "accumulate_lifted"]
 
 log = logging.getLogger(__name__)
+
+
+def accumulate_lifted(pairs: SnapshotPairs, lift: Any, chunk: int, *, products: bool = False,
+                      overlap: bool = True) -> GramAccumulator:
+    """Normal equations of the target ``g(x_next)`` on the regressor ``[g(x), u]`` (3.20-3.21) or, with
+    ``products``, ``[g(x), u, g(x) u_1, ..., g(x) u_m]`` (3.29), ``chunk`` pairs at a time.
+
+    The accumulator :func:`~softkoop.koopman.regression.accumulate_pairs` builds from these regressor and
+    target functions (equal up to the rounding of the BLAS sums), for less work:
+
+    * each state is lifted once: where pair k + 1 starts at the state pair k ends in (consecutive
+      pairs of a trajectory; exact equality of the rows), the target row of pair k is copied from the
+      lifted regressor row of pair k + 1; only the other targets (a trajectory's last pair) are lifted
+      on their own (all of a chunk's targets when most of its pairs are not consecutive);
+    * the regressor is written into a preallocated C-ordered chunk buffer, the products ``g(x) u_j``
+      straight into its column slices (no temporaries, no concatenation), and goes to ``dsyrk`` as is;
+    * with ``overlap`` the next chunk is lifted in a helper thread (into the other of two buffers)
+      while BLAS accumulates the current one.
+
+    Parameters
+    ----------
+    pairs : SnapshotPairs
+        ``x, x_next (K, n_x)``, ``u (K, m)``.
+    lift : lift
+        The basis g, bound to ``n_x`` variables, ``N`` features; each row's features depend on that
+        row alone.
+    chunk : int
+        Pairs per chunk (>= 1).
+    products : bool, default False
+        The bilinear regressor (``N (m + 1) + m`` columns) instead of the linear one (``N + m``).
+    overlap : bool, default True
+        Lift the next chunk in a helper thread.
+
+    Returns
+    -------
+    GramAccumulator
+        ``N + m`` (or ``N (m + 1) + m``) features, ``N`` targets, ``count = K``.
+    """
+    if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
+        raise ValueError(f"chunk: expected an integer >= 1, received {chunk!r}")
+    x, xn, u, K = pairs.x, pairs.x_next, pairs.u, len(pairs)
+    if K == 0:
+        raise ValueError("pairs: expected at least one snapshot pair, received none")
+    N, m = lift.n_features, u.shape[1]
+    nf = N + m + (N * m if products else 0)
+    chunk = max(1, min(int(chunk), K))
+    slots = 2 if overlap and K > chunk else 1
+    bufs = [np.empty((chunk + 1, nf)) for _ in range(slots)]   # row n: the lift of the chunk's last x_next
+    ybufs = [np.empty((chunk, N)) for _ in range(slots)]
+
+    def make(s: int, slot: int) -> tuple[np.ndarray, np.ndarray]:
+        e = min(K, s + chunk)
+        n, Z = e - s, bufs[slot]
+        Y, us = ybufs[slot][:n], u[s:e]
+        brk = np.flatnonzero(np.any(xn[s:e - 1] != x[s + 1:e], axis=1))
+        Z[:n, :N] = lift(x[s:e])
+        Z[:n, N:N + m] = us
+        if products:
+            G = Z[:n, :N]
+            for j in range(m):
+                np.multiply(G, us[:, j:j + 1], out=Z[:n, N + m + j * N:N + m + (j + 1) * N])
+        if brk.size > n // 2:                   # mostly not consecutive: the targets on their own
+            Y[:] = lift(xn[s:e])
+        else:
+            Z[n, :N] = lift(xn[e - 1:e])[0]
+            Y[:] = Z[1:n + 1, :N]
+            if brk.size:
+                Y[brk] = lift(xn[s + brk])
+        return Z[:n], Y
+
+    acc = GramAccumulator(nf, N)
+    starts = list(range(0, K, chunk))
+    if slots == 1:
+        for s in starts:
+            acc.add(*make(s, 0))
+        return acc
+    with ThreadPoolExecutor(1, thread_name_prefix="softkoop-lift") as ex:
+        nxt = ex.submit(make, starts[0], 0)
+        for i, s in enumerate(starts[1:], 1):
+            cur, nxt = nxt.result(), ex.submit(make, s, i % 2)
+            acc.add(*cur)
+        acc.add(*nxt.result())
+    return acc
+
+
+class _LiftedPairs:
+    """Snapshot pairs that :meth:`~softkoop.koopman.KoopmanModel._regress` accumulates through
+    :func:`accumulate_lifted` (its ``accumulate_gram`` hook), for the regressor and target of
+    :class:`LinearKoopman` (``products=False``) or :class:`BilinearKoopman` (``products=True``)."""
+
+    def __init__(self, pairs: SnapshotPairs, lift: Any, products: bool) -> None:
+        self.pairs, self.lift, self.products = pairs, lift, products
+
+    def accumulate_gram(self, regressor: Any, target: Any, n_feat: int, n_targ: int,
+                        chunk: int) -> GramAccumulator:
+        """:func:`accumulate_lifted` (``regressor`` and ``target`` are those it stands for)."""
+        acc = accumulate_lifted(self.pairs, self.lift, chunk, products=self.products)
+        if acc.shape != (n_feat, n_targ):
+            raise ValueError(f"n_feat, n_targ: expected {acc.shape} for this lift, received {(n_feat, n_targ)}")
+        return acc
+
+
+def _fast(pairs: Any, lift: Any, products: bool) -> Any:
+    """``pairs`` wrapped for :func:`accumulate_lifted`, unless they bring their own accumulation
+    (the sharded pairs of a distributed fit)."""
+    return pairs if hasattr(pairs, "accumulate_gram") else _LiftedPairs(pairs, lift, products)
 
 
 class _Lifted(KoopmanModel):
@@ -169,7 +276,7 @@ class LinearKoopman(_Lifted):
     def _fit_pairs(self, pairs: SnapshotPairs) -> None:
         g = self.lift_
         N, m = g.n_features, self.n_inputs_
-        coef, acc, _ = self._regress(pairs, lambda x, u, w: np.hstack([g(x), u]),
+        coef, acc, _ = self._regress(_fast(pairs, g, False), lambda x, u, w: np.hstack([g(x), u]),
                                      lambda xn, u, w: g(xn), N + m, N)
         A, B = coef[:N].T, coef[N:].T
         self.P_ = None
@@ -225,7 +332,7 @@ class BilinearKoopman(_Lifted):
             G = g(x)
             return np.hstack([G, u] + [G * u[:, [j]] for j in range(m)])
 
-        coef, acc, _ = self._regress(pairs, regressor, lambda xn, u, w: g(xn), N + m + N * m, N)
+        coef, acc, _ = self._regress(_fast(pairs, g, True), regressor, lambda xn, u, w: g(xn), N + m + N * m, N)
         A, B = coef[:N].T, coef[N:N + m].T
         H = np.stack([coef[N + m + j * N: N + m + (j + 1) * N].T for j in range(m)])
         self.P_ = None
