@@ -157,6 +157,10 @@ def signal_rows(rate: float, n: int, seed: int) -> list[dict]:
     """Median and max signal-to-zero latency of SIGTERM, SIGHUP, SIGINT and (baseline) SIGKILL, ``n`` each."""
     rng = np.random.default_rng(seed)
     T = 1.0 / rate
+    # the children must not inherit a signal as ignored (`make bench &` or nohup: SIGINT, SIGHUP), which
+    # the CLI, like Python for SIGINT, then leaves ignored
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
     out = {}
     with tempfile.TemporaryDirectory() as d:
         for sig in (signal.SIGKILL, signal.SIGTERM, signal.SIGHUP, signal.SIGINT):

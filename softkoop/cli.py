@@ -31,6 +31,10 @@ Exit status (``collect`` and ``run``; the rig is in its safe state in every case
 129    SIGHUP (128 + 1)
 =====  =====================================================================================
 
+A signal the process inherited as ignored (``nohup`` ignores SIGHUP; a background job of a shell
+script ignores SIGINT) stays ignored and is named in a warning at start; SIGTERM then still stops
+the run.
+
 ``fit``, ``evaluate`` and ``recording export`` exit 0 on success and 64 on a bad argument. An
 unexpected exception exits 1 with a traceback.
 """
@@ -99,7 +103,7 @@ weights = { running = 100.0, input = 0.01, rate = 0.1 }
 
 
 class SignalInterrupt(KeyboardInterrupt):
-    """SIGTERM or SIGHUP turned into the loop's interrupt path (safe state, then exit 128 + n)."""
+    """SIGINT, SIGTERM or SIGHUP turned into the loop's interrupt path (safe state, then exit 128 + n)."""
 
     def __init__(self, signum: int):
         super().__init__(signum)
@@ -112,11 +116,23 @@ def _raise_interrupt(signum, frame):
 
 
 @contextlib.contextmanager
-def signals_as_interrupts(signums=(signal.SIGTERM, signal.SIGHUP)):
-    """While active, ``signums`` raise :class:`SignalInterrupt` in the main thread, as SIGINT does."""
+def signals_as_interrupts(signums=(signal.SIGINT, signal.SIGTERM, signal.SIGHUP)):
+    """While active, ``signums`` raise :class:`SignalInterrupt` in the main thread.
+
+    A signal that is ignored when this is entered (``SIG_IGN``, inherited from the parent: ``nohup``
+    ignores SIGHUP, a shell script's background job ignores SIGINT) stays ignored, as Python itself
+    does for SIGINT; each such signal is logged as a warning, since it will not stop the rig.
+    """
     previous = {}
     try:
         for s in signums:
+            if signal.getsignal(s) == signal.SIG_IGN:
+                others = [signal.Signals(o).name for o in signums if signal.getsignal(o) != signal.SIG_IGN]
+                log.warning("%s is ignored in this process (inherited from its parent: nohup, a background job) "
+                            "and will not stop the rig; %s", signal.Signals(s).name,
+                            f"stop it with {' or '.join(others)}" if others else
+                            "no handled signal is left (SIGKILL leaves the outputs to the firmware watchdog)")
+                continue
             previous[s] = signal.signal(s, _raise_interrupt)
     except ValueError:                       # not the main thread: leave the handlers alone
         pass

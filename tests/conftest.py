@@ -9,6 +9,7 @@ with one message that says what to set.
 from __future__ import annotations
 
 import os
+import signal
 from pathlib import Path
 
 import matplotlib
@@ -48,7 +49,17 @@ def thesis_data() -> dict[str, Path]:
 @pytest.fixture()
 def emulated_collect_config(tmp_path):
     """``write(fw, srv) -> Path``: a ``softkoop collect`` TOML for a FakeFirmware + FakeNatNetServer pair,
-    with loop limits for a loaded host; the recording goes to ``tmp_path / "hw.sqlite"``."""
+    with loop limits for a loaded host; the recording goes to ``tmp_path / "hw.sqlite"``.
+
+    For the test, SIGINT, SIGTERM and SIGHUP get their default dispositions in this process, so that a
+    ``softkoop`` child inherits none of them as ignored (the CLI leaves an inherited ``SIG_IGN`` alone,
+    and pytest may run under ``nohup`` or as a script's background job, which ignore SIGHUP / SIGINT).
+    """
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
+
     def write(fw, srv) -> Path:
         cfg = tmp_path / "hw.toml"
         cfg.write_text(f"""
@@ -73,4 +84,6 @@ output = "{(tmp_path / 'hw.sqlite').as_posix()}"
 ramp_time = 0.5
 """)
         return cfg
-    return write
+    yield write
+    for s, h in saved.items():
+        signal.signal(s, h)

@@ -164,3 +164,30 @@ def test_collect_fit_evaluate_run_through_the_cli_on_the_simulated_rig(tmp_path,
     text2 = open(r).read().replace('"K-MPC"', '"K-BMPC"').replace("r.sqlite", "r2.sqlite")
     open(r2, "w").write(text2)
     assert main(["run", r2, "--no-progress"]) == EXIT_CONFIG       # a linear model cannot drive K-BMPC
+
+
+def test_signals_ignored_at_start_stay_ignored_and_the_others_interrupt(caplog):
+    """`signals_as_interrupts`: SIGINT, SIGTERM and SIGHUP raise SignalInterrupt (exit 128 + n); one
+    inherited as ignored (nohup: SIGHUP) stays ignored and is named in a warning; on exit the previous
+    handlers are back."""
+    import logging
+    import signal
+
+    from softkoop.cli import SignalInterrupt, signals_as_interrupts
+
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    try:
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)
+        with caplog.at_level(logging.WARNING, logger="softkoop.cli"), signals_as_interrupts():
+            assert signal.getsignal(signal.SIGHUP) == signal.SIG_IGN
+            signal.raise_signal(signal.SIGHUP)                 # ignored: nothing happens
+            for s in (signal.SIGINT, signal.SIGTERM):
+                with pytest.raises(SignalInterrupt) as info:
+                    signal.raise_signal(s)
+                assert info.value.signum == s and info.value.signal_name == signal.Signals(s).name
+        assert "SIGHUP is ignored" in caplog.text and "stop it with SIGINT or SIGTERM" in caplog.text
+        assert signal.getsignal(signal.SIGHUP) == signal.SIG_IGN
+        assert signal.getsignal(signal.SIGINT) == saved[signal.SIGINT]
+    finally:
+        for s, h in saved.items():
+            signal.signal(s, h)
