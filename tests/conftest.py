@@ -25,6 +25,15 @@ _DATA_TIMEOUT = 20.0   # s per download attempt
 _unavailable: list[str] = []   # the one failure message, once the first attempt failed
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _sigint_raises_keyboardinterrupt():
+    """Tests that raise SIGINT in this process expect Python's KeyboardInterrupt; pytest started with
+    SIGINT ignored (a shell script's background job) would otherwise swallow it."""
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+
+
 @pytest.fixture(scope="session")
 def thesis_data() -> dict[str, Path]:
     """Paths of every public data file of :data:`softkoop.data.datasets.FILES`, keyed by file name.
