@@ -187,7 +187,10 @@ class _Plant3:
 def test_the_loop_stops_on_missing_acks_and_on_a_disconnect(firmware, fault):
     clock = FakeClock()
     rig = SimRig(_Plant3(), clock)                # measurements from a simulation, output through the pty
-    reg = SerialRegulator(firmware.port, CAL, ack_timeout=0.1)     # the fake firmware shares a loaded host
+    # the fake firmware's thread shares a loaded host: at 0.1 s one of its acks before the silence came
+    # late in 1 of 20 `make test` runs at load 7.7 (3 misses in a row one tick early); the loop runs on a
+    # FakeClock, so a long ack timeout costs only the 3 silent ticks' real time
+    reg = SerialRegulator(firmware.port, CAL, ack_timeout=1.0)
     calls = {"n": 0}
 
     def on_tick(k, m, applied, f):
