@@ -99,9 +99,11 @@ def test_fit_equals_dense_lstsq(cls, chunk):
 
 @pytest.mark.parametrize("cls", [LinearKoopman, BilinearKoopman])
 def test_fit_equals_the_generic_accumulation(cls, monkeypatch):
-    """The fast path and the generic regressor/target accumulation give the same model (1e-9)."""
-    trajs = _trajectories(seed=3)
+    """The fast path and the generic regressor/target accumulation give the same model (1e-9) on a
+    full-rank regression (rounding alone differs)."""
+    trajs = _trajectories(T=(300, 200, 250), seed=3)
     fast = cls(Monomials(2), n_delays=2, chunk_size=11).fit(trajs)
+    assert fast.null_dim_ == 0
     monkeypatch.setattr(lifted, "_fast", lambda pairs, lift, products: pairs)
     slow = cls(Monomials(2), n_delays=2, chunk_size=11).fit(trajs)
     for a in cls._array_attrs:
