@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import logging
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -95,18 +95,26 @@ def accumulate_lifted(pairs: SnapshotPairs, lift: Any, chunk: int, *, products: 
         return Z[:n], Y
 
     acc = GramAccumulator(nf, N)
-    starts = list(range(0, K, chunk))
-    if slots == 1:
+    _pipeline(range(0, K, chunk), make, lambda chunk_data, slot: acc.add(*chunk_data), slots == 2)
+    return acc
+
+
+def _pipeline(starts: Sequence[int], make: Callable[[int, int], Any], consume: Callable[[Any, int], None],
+             overlap: bool) -> None:
+    """``consume(make(s, slot), slot)`` for each chunk start ``s``, in order. With ``overlap`` (and
+    two or more chunks) ``make`` runs one chunk ahead in a helper thread, alternating between slots
+    0 and 1 (two buffers), while ``consume`` (the BLAS accumulation) works on the other slot."""
+    starts = list(starts)
+    if not overlap or len(starts) < 2:
         for s in starts:
-            acc.add(*make(s, 0))
-        return acc
+            consume(make(s, 0), 0)
+        return
     with ThreadPoolExecutor(1, thread_name_prefix="softkoop-lift") as ex:
         nxt = ex.submit(make, starts[0], 0)
         for i, s in enumerate(starts[1:], 1):
             cur, nxt = nxt.result(), ex.submit(make, s, i % 2)
-            acc.add(*cur)
-        acc.add(*nxt.result())
-    return acc
+            consume(cur, (i - 1) % 2)
+        consume(nxt.result(), (len(starts) - 1) % 2)
 
 
 class _LiftedPairs:

@@ -10,13 +10,13 @@ where ``Gamma(x)`` is the ``(N (p + 1), p + 1)`` block-diagonal matrix with ``g(
 """
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Sequence
 
 import numpy as np
 from scipy.linalg import blas
 
 from .._validation import as_matrix, check_int
+from ..koopman.lifted import _pipeline
 from ..koopman.lifting import ReducedLift, lift_from_dict, register_lift
 from ..koopman.regression import GramAccumulator
 
@@ -281,17 +281,7 @@ def accumulate_load_lifted(pairs: Any, lift: Any, chunk: int, *, overlap: bool =
             i, dY = fix
             R[:] += np.hstack([load_lift(B[i, :N], w[i]), B[i, N:]]).T @ dY
 
-    starts = list(range(0, K, chunk))
-    if len(bufs) == 1:
-        for s in starts:
-            add(*make(s, 0), 0)
-    else:
-        with ThreadPoolExecutor(1, thread_name_prefix="softkoop-lift") as ex:
-            nxt = ex.submit(make, 0, 0)
-            for i, s in enumerate(starts[1:], 1):
-                cur, nxt = nxt.result(), ex.submit(make, s, i % 2)
-                add(*cur, (i - 1) % 2)
-            add(*nxt.result(), (len(starts) - 1) % 2)
+    _pipeline(range(0, K, chunk), make, lambda chunk_data, slot: add(*chunk_data, slot), len(bufs) == 2)
     flush()
     if not (np.isfinite(np.diagonal(G)).all() and np.isfinite(R).all()):
         raise ValueError("pairs: expected finite lifted data, received NaN or inf "
