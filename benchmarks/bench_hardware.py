@@ -41,6 +41,7 @@ from softkoop.hardware import (FakeFirmware, FakeNatNetServer, MonotonicClock, N
                                PressureCalibration, Recorder, SerialRegulator)
 from softkoop.hardware.fake_natnet import encode_frame
 from softkoop.hardware.rigs import EMULATED_FRAME_RATE, EMULATED_LOOP_DEFAULTS
+from softkoop.systems import FirstOrderLag
 
 
 def jitter(sleep_until, rate: float, n: int) -> np.ndarray:
@@ -58,25 +59,6 @@ def plain_sleep(d: float) -> None:
     left = d - time.monotonic()
     if left > 0:
         time.sleep(left)
-
-
-class Lag:
-    """y+ = 0.8 y + 0.02 u, two channels (the plant of the tests' emulated rig), period ``Ts`` s."""
-
-    n_outputs = n_inputs = 2
-    u_bounds = (np.zeros(2), np.full(2, 10.0))
-
-    def __init__(self, Ts: float):
-        self.Ts = Ts
-        self.y = np.zeros(2)
-
-    def reset(self):
-        self.y = np.zeros(2)
-        return self.y.copy()
-
-    def step(self, u):
-        self.y = 0.8 * self.y + 0.02 * np.asarray(u, float)
-        return self.y.copy()
 
 
 COLLECT = """
@@ -119,7 +101,7 @@ def signal_to_zero(sig: signal.Signals, rate: float, rng: np.random.Generator, w
     """
     limits = "\n".join(f"{k} = {v}" for k, v in EMULATED_LOOP_DEFAULTS.items())
     with FakeFirmware(2) as fw, FakeNatNetServer() as srv:
-        emu = PlantEmulator(Lag(1.0 / rate), fw, srv, frame_rate=EMULATED_FRAME_RATE).start()
+        emu = PlantEmulator(FirstOrderLag(Ts=1.0 / rate), fw, srv, frame_rate=EMULATED_FRAME_RATE).start()
         try:
             cfg = workdir / "collect.toml"
             cfg.write_text(COLLECT.format(port=fw.port, command_port=srv.command_port, rate=rate, limits=limits,

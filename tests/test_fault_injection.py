@@ -26,21 +26,7 @@ from softkoop.hardware import (ControlLoop, FakeClock, FakeFirmware, FakeNatNetS
                                LoopStatus, MonotonicClock, NatNetSource, PlantEmulator, PressureCalibration,
                                Recorder, SerialRegulator, SimRig, build_rig, read_recording)
 from softkoop.hardware.fake_natnet import encode_frame
-
-
-class Lag:
-    """y+ = 0.8 y + 0.02 u, two channels, Ts = 0.05 s."""
-
-    Ts, n_outputs, n_inputs = 0.05, 2, 2
-    u_bounds = (np.zeros(2), np.full(2, 10.0))
-
-    def reset(self):
-        self.y = np.zeros(2)
-        return self.y.copy()
-
-    def step(self, u):
-        self.y = 0.8 * self.y + 0.02 * np.asarray(u, float)
-        return self.y.copy()
+from softkoop.systems import FirstOrderLag
 
 
 class Scripted:
@@ -72,7 +58,7 @@ def ok(u=3.0):
 
 def sim_loop(ctrl, settings=None, n_ref=200):
     clock = FakeClock()
-    rig = SimRig(Lag(), clock)
+    rig = SimRig(FirstOrderLag(), clock)
     s = settings or LoopSettings(watchdog_thread=False, threaded_controller=False)
     return ControlLoop(20.0, rig.output, rig.source, ctrl, clock=clock, reference=np.full((n_ref, 2), 0.3),
                        settings=s), rig
@@ -164,18 +150,14 @@ HUNG = textwrap.dedent("""
     import threading, numpy as np
     from types import SimpleNamespace
     from softkoop.hardware import ControlLoop, FakeClock, LoopSettings, SimRig
-    class Lag:
-        Ts, n_outputs, n_inputs = 0.05, 2, 2
-        u_bounds = (np.zeros(2), np.full(2, 10.0))
-        def reset(self): return np.zeros(2)
-        def step(self, u): return np.zeros(2)
+    from softkoop.systems import FirstOrderLag
     class Hung:
         horizon, n_inputs = 1, 2
         def reset(self, u_init=None): pass
         def observe_applied(self, u): pass
         def step(self, y, ref): threading.Event().wait()      # never returns
     clock = FakeClock()
-    rig = SimRig(Lag(), clock)
+    rig = SimRig(FirstOrderLag(), clock)
     with ControlLoop(20.0, rig.output, rig.source, Hung(), clock=clock, reference=np.zeros((5, 2)),
                      settings=LoopSettings(watchdog_thread=False)) as loop:
         rep = loop.run(n_ticks=10)
@@ -369,7 +351,7 @@ class Hold3V:
 @pytest.mark.timeout(60)
 def test_row12_a_firmware_holding_the_wrong_value_stops_the_loop():
     with FakeFirmware(2) as fw, FakeNatNetServer() as srv:
-        emu = PlantEmulator(Lag(), fw, srv, frame_rate=100.0).start()
+        emu = PlantEmulator(FirstOrderLag(), fw, srv, frame_rate=100.0).start()
         try:
             fw.stuck_volts = np.full(2, 10.0)              # acks OK, holds 10 V
             clock = MonotonicClock()
@@ -398,7 +380,7 @@ def test_row12_a_calibration_over_the_channel_cap_is_refused_when_the_rig_is_bui
 @pytest.mark.parametrize("sig", ["SIGTERM", "SIGHUP"])
 def test_row16_sigterm_and_sighup_zero_the_outputs_from_the_host(tmp_path, sig, emulated_collect_config):
     with FakeFirmware(2, watchdog=0.5) as fw, FakeNatNetServer() as srv:     # 0.5 s: a loaded host's ticks
-        emu = PlantEmulator(Lag(), fw, srv, frame_rate=60.0).start()
+        emu = PlantEmulator(FirstOrderLag(), fw, srv, frame_rate=60.0).start()
         try:
             cfg = emulated_collect_config(fw, srv)
             proc = subprocess.Popen([sys.executable, "-m", "softkoop", "collect", str(cfg), "--no-progress"],

@@ -7,6 +7,7 @@ import pytest
 import softkoop as sk
 from softkoop.cli import EXIT_CONFIG, main
 from softkoop.hardware import read_recording, read_sidecar, to_trajectories
+from softkoop.systems import FirstOrderLag
 
 SIM = """
 [rig]
@@ -109,21 +110,6 @@ def _rows(path) -> int:
         return 0
 
 
-class _Lag:
-    """Two first-order lags, 0.1 m/V."""
-
-    Ts, n_outputs, n_inputs = 0.05, 2, 2
-    u_bounds = (np.zeros(2), np.full(2, 10.0))
-
-    def reset(self):
-        self.y = np.zeros(2)
-        return self.y
-
-    def step(self, u):
-        self.y = 0.8 * self.y + 0.02 * np.asarray(u)
-        return self.y
-
-
 @pytest.mark.timeout(60)
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGKILL"])
 def test_a_cli_process_on_hardware_leaves_the_pressures_at_zero_when_stopped(tmp_path, sig, emulated_collect_config):
@@ -139,7 +125,7 @@ def test_a_cli_process_on_hardware_leaves_the_pressures_at_zero_when_stopped(tmp
     # a 0.5 s firmware watchdog: on a loaded host the CLI's own ticks may be 150 ms apart, and a trip
     # before the signal is not what this test is about
     with FakeFirmware(2, watchdog=0.5) as fw, FakeNatNetServer() as srv:
-        emu = PlantEmulator(_Lag(), fw, srv, frame_rate=60.0).start()
+        emu = PlantEmulator(FirstOrderLag(), fw, srv, frame_rate=60.0).start()
         try:
             cfg = emulated_collect_config(fw, srv)
             rec = tmp_path / "hw.sqlite"

@@ -14,28 +14,7 @@ from softkoop.hardware import (ControlLoop, FakeClock, FakeFirmware, FakeNatNetS
                                HardwareFault, LoopSettings, LoopStatus, MonotonicClock, NatNetSource,
                                PlantEmulator, PressureCalibration, Recorder, SafetyFilter, SerialRegulator,
                                SimRig, to_trajectories, Watchdog)
-
-
-class TinyPlant:
-    """y+ = 0.8 y + 0.02 u: two decoupled first-order lags, steady-state gain 0.1 m/V."""
-
-    n_outputs = n_inputs = 2
-
-    def __init__(self, Ts: float = 0.05):
-        self.Ts = Ts
-        self.y = np.zeros(2)
-
-    @property
-    def u_bounds(self):
-        return np.zeros(2), np.full(2, 10.0)
-
-    def reset(self):
-        self.y = np.zeros(2)
-        return self.y.copy()
-
-    def step(self, u):
-        self.y = 0.8 * self.y + 0.02 * np.asarray(u, float)
-        return self.y.copy()
+from softkoop.systems import FirstOrderLag
 
 
 class Status(enum.Enum):
@@ -97,7 +76,7 @@ REF = np.full((400, 2), 0.3)
 
 def make(clock=None, faults=None, script=None, settings=None, recorder=None, rate=20.0):
     clock = FakeClock() if clock is None else clock
-    rig = SimRig(TinyPlant(1.0 / rate), clock, faults=faults)
+    rig = SimRig(FirstOrderLag(Ts=1.0 / rate), clock, faults=faults)
     ctrl = PController(script=script, clock=clock)
     # inline controller: under a fake clock a threaded one's real-time budget would make a loaded host's
     # scheduling, not the loop, decide the outcome
@@ -264,7 +243,7 @@ def test_bad_measurements_fall_back_then_stop(fault):
 def test_watchdog_trips_on_stale_heartbeat_and_measurements():
     clock = FakeClock()
     spec = FaultSpec()
-    rig = SimRig(TinyPlant(), clock, faults=spec)
+    rig = SimRig(FirstOrderLag(), clock, faults=spec)
     rig.output.open()
     wd = Watchdog(rig.output, rig.source, clock, heartbeat_timeout=0.15, measurement_timeout=0.1)
     wd.arm()
@@ -304,7 +283,7 @@ def test_whole_stack_serial_and_natnet_then_a_stalled_stream_zeroes_at_the_firmw
     rate = 25.0
     cal = PressureCalibration.enfield(2)
     with FakeFirmware(2) as fw, FakeNatNetServer(version=(4, 1)) as srv:
-        emu = PlantEmulator(TinyPlant(1.0 / rate), fw, srv, frame_rate=100.0).start()
+        emu = PlantEmulator(FirstOrderLag(Ts=1.0 / rate), fw, srv, frame_rate=100.0).start()
         try:
             clock = MonotonicClock()
             reg = SerialRegulator(fw.port, cal, ack_timeout=0.2, write_timeout=0.5)   # a loaded host's pty
@@ -360,7 +339,7 @@ def test_loop_arguments_are_checked():
         make(settings=LoopSettings(max_age=0.0))
     with pytest.raises(TypeError, match="settings.max_missing_acks"):
         make(settings=LoopSettings(max_missing_acks=1.5))
-    rig = SimRig(TinyPlant(), FakeClock())
+    rig = SimRig(FirstOrderLag(), FakeClock())
     with pytest.raises(ValueError, match="rate"):
         ControlLoop(-1.0, rig.output, rig.source, PController())
     loop, _, _ = make()
@@ -372,7 +351,7 @@ def test_loop_arguments_are_checked():
 
 def test_simrig_delay_shows_in_frame_numbers_not_in_receive_age():
     clock = FakeClock()
-    rig = SimRig(TinyPlant(0.05), clock, faults=FaultSpec(delay=2))
+    rig = SimRig(FirstOrderLag(Ts=0.05), clock, faults=FaultSpec(delay=2))
     rig.output.open()
     clock.advance(0.5)                              # 10 plant steps
     m = rig.source.latest()
@@ -383,7 +362,7 @@ def test_simrig_delay_shows_in_frame_numbers_not_in_receive_age():
 def test_simrig_noise_is_seeded_and_has_the_requested_spread():
     def run(seed):
         clock = FakeClock()
-        rig = SimRig(TinyPlant(0.05), clock, faults=FaultSpec(noise=0.01), seed=seed)
+        rig = SimRig(FirstOrderLag(Ts=0.05), clock, faults=FaultSpec(noise=0.01), seed=seed)
         rig.output.open()
         ys = []
         for _ in range(400):

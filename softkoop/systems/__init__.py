@@ -1,6 +1,7 @@
 """Simulated plants sharing the :class:`~softkoop.systems.base.Plant` interface."""
 from .base import Plant, check_plant
+from .lag import FirstOrderLag
 from .three_link import ThreeLinkArm, ThreeLinkParams
 
-__all__ = ["Plant", "check_plant", "ThreeLinkArm", "ThreeLinkParams", "SoftArm", "SoftArmParams"]
+__all__ = ["Plant", "check_plant", "FirstOrderLag", "ThreeLinkArm", "ThreeLinkParams", "SoftArm", "SoftArmParams"]
 from .soft_arm import SoftArm, SoftArmParams  # noqa: E402
