@@ -10,12 +10,15 @@ Rows per case, every one in a fresh subprocess:
              solve, model assembly;
   blas       the bare BLAS work over the same chunks: ``dsyrk`` (``G += Phi^T Phi``) and ``Phi^T Y`` per
              chunk of the same regressor, timed alone (the lifting that makes the chunks is not timed);
-             the fit's ratio to it is the number issue 15 asks for (target <= 1.3x);
+             the fit's ratio to it is the number issue 15 asks for (target <= 1.3x). The same worker
+             also times one lift ``g(x)`` of every state on its own ("lift"): work any fit must add to
+             the BLAS passes, and which on 2 cores cannot hide behind a ``dsyrk`` that uses both;
   lstsq      ``numpy.linalg.lstsq`` on the dense regressor (a, b; for c it would need 10.6 GB);
   pykoopman  ``pykoopman.Koopman(Polynomial(2), EDMDc())`` (case b), in benchmarks/.venv-pykoopman;
   pykoop     ``pykoop.KoopmanPipeline(SplitPipeline(PolynomialLiftingFn(2)), Edmd())`` (case b), in
              benchmarks/.venv-pykoop.
-The peers get the same snapshot pairs through .npy files and report time, peak memory and their one-step
+"blas" and "softkoop" run alternately ``--repeats`` times (default 3 for cases a and b, 1 for c) and
+the fastest run of each is kept, so that both see the same machine load. The peers get the same snapshot pairs through .npy files and report time, peak memory and their one-step
 predictions of the outputs on 2,000 held-out pairs; "agree" is the largest difference from softkoop's,
 relative to the output range. Peak memory is the growth of the peak resident set size over the process's
 size once its data exist.
@@ -129,8 +132,11 @@ def worker(case: str, method: str, scale: float, tmp: str) -> dict:
         chunk = model.chunk_size or chunk_rows(nf)
         Gm = np.zeros((nf, nf), order="F")
         R = np.zeros((nf, g.n_features))
-        t_syrk = t_gemm = 0.0
+        t_syrk = t_gemm = t_lift = 0.0
         for s in range(0, len(P), chunk):
+            t0 = time.perf_counter()
+            g(P.x[s:s + chunk])                # one lift of each state: the least lifting a fit does
+            t_lift += time.perf_counter() - t0
             Phi, Y = regressor(P.x[s:s + chunk], P.u[s:s + chunk]), g(P.x_next[s:s + chunk])
             t0 = time.perf_counter()
             blas.dsyrk(1.0, Phi.T, beta=1.0, c=Gm, trans=0, overwrite_c=1)
@@ -138,7 +144,8 @@ def worker(case: str, method: str, scale: float, tmp: str) -> dict:
             R += Phi.T @ Y
             t2 = time.perf_counter()
             t_syrk, t_gemm = t_syrk + t1 - t0, t_gemm + t2 - t1
-        out.update(time_s=t_syrk + t_gemm, syrk_s=t_syrk, gemm_s=t_gemm, peak_mb=rss_mb() - base, n_lift=nf)
+        out.update(time_s=t_syrk + t_gemm, syrk_s=t_syrk, gemm_s=t_gemm, lift_s=t_lift, peak_mb=rss_mb() - base,
+                   n_lift=nf)
         return out
     if method == "lstsq":
         P = snapshot_pairs(trajs, c["d"])
@@ -187,6 +194,8 @@ def main() -> None:
     ap.add_argument("--cases", default="a,b,c")
     ap.add_argument("--no-peers", action="store_true")
     ap.add_argument("--no-lstsq", action="store_true", help="skip numpy lstsq (minutes at full size)")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="alternating blas/softkoop runs per case a and b (case c runs once)")
     ap.add_argument("--worker", nargs=4, metavar=("CASE", "METHOD", "SCALE", "TMP"))
     args = ap.parse_args()
     if args.worker:
@@ -201,12 +210,22 @@ def main() -> None:
     load0 = os.getloadavg()[0]
     with tempfile.TemporaryDirectory() as tmp:
         for case in cases:
-            methods = ["blas", "softkoop"] + (["lstsq"] if case != "c" and not args.no_lstsq else [])
-            for method in methods:
+            repeats = 1 if case == "c" else max(1, args.repeats)
+            best: dict[str, dict] = {}
+            for method in ["blas", "softkoop"] * repeats:
                 load = os.getloadavg()[0]
-                r = run_worker(__file__, [case, method, str(scale), tmp])
-                rows.append({"case": case, "method": method, "load": load, **r})
+                r = {"case": case, "method": method, "load": load,
+                     **run_worker(__file__, [case, method, str(scale), tmp])}
+                old = best.get(method)
+                if old is None or ("error" not in r and ("error" in old or r["time_s"] < old["time_s"])):
+                    best[method] = r
                 print(f"  ran {case}/{method}", file=sys.stderr, flush=True)
+            rows += [best["blas"], best["softkoop"]]
+            if case != "c" and not args.no_lstsq:
+                load = os.getloadavg()[0]
+                rows.append({"case": case, "method": "lstsq", "load": load,
+                             **run_worker(__file__, [case, "lstsq", str(scale), tmp])})
+                print(f"  ran {case}/lstsq", file=sys.stderr, flush=True)
             if case == "b" and not args.no_peers:
                 _export_pairs(case, scale, tmp)
                 ours = np.load(Path(tmp) / f"pred_{case}_softkoop.npy")
@@ -226,13 +245,15 @@ def main() -> None:
     print(f"{'case':<5}{'method':<11}{'pairs':>9}{'lifts':>7}{'time [s]':>10}{'peak [MB]':>11}{'vs BLAS':>9}"
           f"{'agree':>10}{'load':>6}")
     blas_t = {r["case"]: r["time_s"] for r in rows if r["method"] == "blas" and "error" not in r}
+    lift_t = {r["case"]: r["lift_s"] for r in rows if r["method"] == "blas" and "error" not in r}
     json_rows = []
     for r in rows:
         if "error" in r:
             print(f"{r['case']:<5}{r['method']:<11} failed: {r['error']}")
             continue
         ratio = r["time_s"] / blas_t[r["case"]] if r["case"] in blas_t and r["method"] != "blas" else None
-        extra = f" (dsyrk {r['syrk_s']:.2f} + Phi^T Y {r['gemm_s']:.2f})" if r["method"] == "blas" else ""
+        extra = (f" (dsyrk {r['syrk_s']:.2f} + Phi^T Y {r['gemm_s']:.2f}; one lift of every state alone "
+                 f"{r['lift_s']:.2f} s = {r['lift_s'] / r['time_s']:.2f}x the BLAS time)" if r["method"] == "blas" else "")
         rs = f"{ratio:.2f}x" if ratio else ""
         ag = f"{r['agree']:.1e}" if "agree" in r else ""
         print(f"{r['case']:<5}{r['method']:<11}{r['pairs']:>9,}{r.get('n_lift') or 0:>7}{r['time_s']:>10.2f}"
@@ -242,7 +263,8 @@ def main() -> None:
             json_rows.append({"case": f"{r['case']}/{r['method']} ({size})",
                               "ours_s": r["time_s"], "baseline_s": blas_t.get(r["case"]),
                               "baseline_name": "bare dsyrk + Phi^T Y (same run)", "ratio": ratio,
-                              "peak_mb": r["peak_mb"], "load_avg": r["load"], "agree": r.get("agree")})
+                              "peak_mb": r["peak_mb"], "load_avg": r["load"], "agree": r.get("agree"),
+                              "lift_alone_s": lift_t.get(r["case"])})
     if "c" in cases:
         print("c    lstsq      not run: the dense regressor alone would need "
               f"{_case('c', scale)['pairs'] * 4069 * 8 / 1e9:.1f} GB")

@@ -150,6 +150,41 @@ def floor_kmpc(ctl, log):
     return np.array(times)
 
 
+def floor_kbmpc(ctl, log):
+    """Per-step time of the least a K-BMPC step written in Python must do on the same states: the
+    Markov stack of the input matrix relinearized at ``z0`` (4.9) from the precomputed ``S1 B`` and
+    ``S1 H_j`` (one matrix-vector product, one add, one gather), ``f`` and the condensed Hessian
+    (two products), one finiteness check, DAQP ``update(H, f) + solve``, the projection and the copy
+    of the first input; no argument checks, no result object (see :func:`floor_kmpc`)."""
+    import math
+    N, p, m = ctl.state_dim, ctl.n_ref, ctl.n_inputs
+    SB, SH, idx, Phi, Hu = ctl._SB, ctl._SH, ctl._flat_idx, ctl._Phi, ctl.qp.H_u
+    q2, Qbar2, lo, hi = ctl._q2, ctl._Qbar2, ctl.qp.lo, ctl.qp.hi
+    mk = np.zeros(((ctl.horizon + 1) * p, m))
+    A0 = np.zeros((0, ctl.horizon * m))
+    model, times = None, []
+    for z, win in log:
+        t0 = time.perf_counter()
+        np.add(SB, (SH @ z).reshape(SB.shape), out=mk[p:])
+        G = mk.ravel().take(idx)
+        QG = G * q2 if q2 is not None else Qbar2 @ G
+        f = QG.T @ (Phi @ z - win.ravel())
+        Hq = QG.T @ G + Hu
+        if not math.isfinite(f.dot(f)):
+            raise ValueError("non-finite f")
+        if model is None:
+            model = daqp.Model()
+            model.setup(Hq, f, A0, hi, lo)
+        else:
+            model.update(H=Hq, f=f)
+        x = model.solve()[0]
+        np.minimum(x, hi, out=x)
+        np.maximum(x, lo, out=x)
+        x[:m].copy()
+        times.append(time.perf_counter() - t0)
+    return np.array(times)
+
+
 def stats(t, skip=5):
     t = np.asarray(t)[skip:] * 1e3       # ms; the first steps include setup
     return np.median(t), np.percentile(t, 95)
@@ -191,11 +226,12 @@ def bench_kbmpc(N, m, Nh, steps, seed, label, repeats=3):
 
     def run():
         ctl = KBMPC.from_matrices(A, B, C, Nh, W, H=H, u_bounds=(-1.0, 1.0))
-        rec = Recorder(ctl._solver)
-        t = run_linear(ctl, A, B, reference(steps + Nh + 1, 2, seed), np.zeros(N), steps, bilinear_H=H)
-        return t, rec.calls, ctl, None
-    t, tb, _ = _interleaved(run, repeats)
-    return [(label, "softkoop KBMPC.step", *stats(t)), (label, "bare daqp.Model (H and f updated)", *stats(tb))]
+        rec, log = Recorder(ctl._solver), []
+        t = run_linear(ctl, A, B, reference(steps + Nh + 1, 2, seed), np.zeros(N), steps, bilinear_H=H, log=log)
+        return t, rec.calls, ctl, log
+    t, tb, tf = _interleaved(run, repeats, floor_kbmpc)
+    return [(label, "softkoop KBMPC.step", *stats(t)), (label, "bare daqp.Model (H and f updated)", *stats(tb)),
+            (label, "floor: Markov stack, f, H, update+solve, projection", *stats(tf))]
 
 
 def bench_model_update(N, m, Nh, reps, seed, label):
