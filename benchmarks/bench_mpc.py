@@ -122,67 +122,58 @@ def run_linear(ctl, A, B, ref, z0, steps, bilinear_H=None, log=None):
     return np.array(times)
 
 
-def floor_kmpc(ctl, log):
-    """Per-step time of the least a K-MPC step written in Python must do on the same states: ``f`` from
-    ``[z0; r]`` (one concatenation, one matrix-vector product), one finiteness check, DAQP
-    ``update + solve``, the projection of the plan onto the box and the copy of the first input; no
-    argument checks, no result object. The controller's distance to this row is its own overhead;
-    this row's distance to "bare" is work any wrapper has to do."""
+def _floor(log, qp_data, H0, lo, hi, m):
+    """Per-step times of ``H, f = qp_data(z, window)`` (``H`` None: keep ``H0``), one finiteness check
+    of ``f``, DAQP ``setup`` (first step) or ``update + solve``, the projection of the plan onto the
+    box ``[lo, hi]`` and the copy of the first input, over the logged states of a closed loop: no
+    argument checks, no result object, one Python call for the problem's own data."""
     import math
-    Mf, H, lo, hi, m = ctl._Mf, ctl._H, ctl.qp.lo, ctl.qp.hi, ctl.n_inputs
-    A0 = np.zeros((0, Mf.shape[0]))
+    A0 = np.zeros((0, lo.size))
     model, times = None, []
     for z, win in log:
         t0 = time.perf_counter()
-        f = Mf @ np.concatenate((z, win.ravel()))
+        H, f = qp_data(z, win)
         if not math.isfinite(f.dot(f)):
             raise ValueError("non-finite f")
         if model is None:
             model = daqp.Model()
-            model.setup(H, f, A0, hi, lo)
+            model.setup(H0 if H is None else H, f, A0, hi, lo)
         else:
-            model.update(f=f)
+            model.update(H=H, f=f)
         x = model.solve()[0]
         np.minimum(x, hi, out=x)
         np.maximum(x, lo, out=x)
         x[:m].copy()
         times.append(time.perf_counter() - t0)
     return np.array(times)
+
+
+def floor_kmpc(ctl, log):
+    """The least a K-MPC step written in Python must do on the same states (see :func:`_floor`): ``f``
+    from ``[z0; r]`` (one concatenation, one matrix-vector product) and DAQP with its fixed Hessian.
+    The controller's distance to this row is its own overhead; this row's distance to "bare" is work
+    any wrapper has to do."""
+    Mf = ctl._Mf
+    return _floor(log, lambda z, win: (None, Mf @ np.concatenate((z, win.ravel()))), ctl._H,
+                  ctl.qp.lo, ctl.qp.hi, ctl.n_inputs)
 
 
 def floor_kbmpc(ctl, log):
-    """Per-step time of the least a K-BMPC step written in Python must do on the same states: the
+    """The least a K-BMPC step written in Python must do on the same states (see :func:`_floor`): the
     Markov stack of the input matrix relinearized at ``z0`` (4.9) from the precomputed ``S1 B`` and
-    ``S1 H_j`` (one matrix-vector product, one add, one gather), ``f`` and the condensed Hessian
-    (two products), one finiteness check, DAQP ``update(H, f) + solve``, the projection and the copy
-    of the first input; no argument checks, no result object (see :func:`floor_kmpc`)."""
-    import math
-    N, p, m = ctl.state_dim, ctl.n_ref, ctl.n_inputs
+    ``S1 H_j`` (one matrix-vector product, one add, one gather), then ``f`` and the condensed Hessian
+    (two products) for DAQP ``update(H, f)``."""
+    p, m = ctl.n_ref, ctl.n_inputs
     SB, SH, idx, Phi, Hu = ctl._SB, ctl._SH, ctl._flat_idx, ctl._Phi, ctl.qp.H_u
-    q2, Qbar2, lo, hi = ctl._q2, ctl._Qbar2, ctl.qp.lo, ctl.qp.hi
+    q2, Qbar2 = ctl._q2, ctl._Qbar2
     mk = np.zeros(((ctl.horizon + 1) * p, m))
-    A0 = np.zeros((0, ctl.horizon * m))
-    model, times = None, []
-    for z, win in log:
-        t0 = time.perf_counter()
+
+    def qp_data(z, win):
         np.add(SB, (SH @ z).reshape(SB.shape), out=mk[p:])
         G = mk.ravel().take(idx)
         QG = G * q2 if q2 is not None else Qbar2 @ G
-        f = QG.T @ (Phi @ z - win.ravel())
-        Hq = QG.T @ G + Hu
-        if not math.isfinite(f.dot(f)):
-            raise ValueError("non-finite f")
-        if model is None:
-            model = daqp.Model()
-            model.setup(Hq, f, A0, hi, lo)
-        else:
-            model.update(H=Hq, f=f)
-        x = model.solve()[0]
-        np.minimum(x, hi, out=x)
-        np.maximum(x, lo, out=x)
-        x[:m].copy()
-        times.append(time.perf_counter() - t0)
-    return np.array(times)
+        return QG.T @ G + Hu, QG.T @ (Phi @ z - win.ravel())
+    return _floor(log, qp_data, None, ctl.qp.lo, ctl.qp.hi, m)
 
 
 def stats(t, skip=5):
