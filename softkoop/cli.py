@@ -20,12 +20,13 @@ Exit status (``collect`` and ``run``; the rig is in its safe state in every case
 =====  =====================================================================================
 0      completed: every tick ran and used the controller's answer (overruns, deadline misses
        and one-off measurement or acknowledgement faults may be counted in the log line)
-2      stopped by a fault (a persistent one, a device error, no valid measurement at start);
-       argparse also exits 2 on a command-line usage error
+2      stopped by a fault (a persistent one, a device error, no valid measurement at start)
 3      completed with faults: every tick ran, but the controller's answer was invalid (zero
-       applied) or the controller raised (previous plan applied) on at least one tick
-64     a configuration error (nothing was started); also a bad ``fit``/``evaluate``/``recording``
-       argument
+       applied) or the controller raised (previous plan applied) on at least one tick, or the
+       device's own watchdog zeroed the outputs mid-run
+64     a configuration or usage error (nothing was started: ``EX_USAGE``): a bad configuration
+       value, an unknown option or a missing argument on the command line, a bad
+       ``fit``/``evaluate``/``recording`` argument
 130    SIGINT (128 + 2)
 143    SIGTERM (128 + 15)
 129    SIGHUP (128 + 1)
@@ -61,11 +62,11 @@ EXIT_FAULT, EXIT_COMPLETED_WITH_FAULTS, EXIT_CONFIG = 2, 3, 64
 EXIT_STATUS_HELP = f"""\
 exit status (the rig is in its safe state in every case):
   0    completed: every tick ran and used the controller's answer
-  {EXIT_FAULT}    stopped by a fault (persistent fault, device error, no valid measurement at start),
-       or a command-line usage error
+  {EXIT_FAULT}    stopped by a fault (persistent fault, device error, no valid measurement at start)
   {EXIT_COMPLETED_WITH_FAULTS}    completed with faults: on at least one tick the controller's answer was invalid
-       (zero applied) or the controller raised (previous plan applied)
-  {EXIT_CONFIG}   a configuration error (nothing was started)
+       (zero applied) or the controller raised (previous plan applied), or the device's own
+       watchdog zeroed the outputs
+  {EXIT_CONFIG}   a configuration or command-line usage error (nothing was started)
   130  SIGINT, 143 SIGTERM, 129 SIGHUP (128 + signal number)
   1    an unexpected error (traceback)
 """
@@ -302,8 +303,18 @@ def _evaluate(args) -> int:
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` (and, through ``add_subparsers``, its subcommands' parsers) whose usage
+    errors exit with :data:`EXIT_CONFIG` (64, ``EX_USAGE``) rather than argparse's 2, which is the
+    status of a run stopped by a fault."""
+
+    def error(self, message: str):
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_CONFIG, f"{self.prog}: error: {message}\n")
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="softkoop", description=__doc__.split("\n")[0],
+    parser = _Parser(prog="softkoop", description=__doc__.split("\n")[0],
                                      formatter_class=argparse.RawDescriptionHelpFormatter,
                                      epilog=EXIT_STATUS_HELP + "\nminimal configurations:\n\n" + "\n".join(
                                          f"softkoop {k} CONFIG.toml\n{v}" for k, v in EXAMPLES.items()))

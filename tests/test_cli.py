@@ -112,6 +112,19 @@ def test_every_exit_status_is_documented_in_the_help_and_the_module_docstring(ar
     assert "completed with faults" in help_text and "completed with faults" in cli.__doc__
 
 
+@pytest.mark.parametrize("argv", [["collect"], ["run", "a.toml", "--no-such-option"], ["fly"],
+                                  ["fit", "r.sqlite", "--realization", "quadratic"]],
+                         ids=["missing-config", "unknown-option", "unknown-command", "bad-choice"])
+def test_a_command_line_usage_error_exits_64_not_the_fault_status(argv, capsys):
+    import softkoop.cli as cli
+
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == cli.EXIT_CONFIG == 64 != cli.EXIT_FAULT
+    err = capsys.readouterr().err
+    assert err.startswith("usage: softkoop") and "error:" in err
+
+
 def test_help_shows_a_minimal_toml_per_command_and_python_m_works():
     out = subprocess.run([sys.executable, "-m", "softkoop", "--help"], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0

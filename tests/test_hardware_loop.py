@@ -177,6 +177,28 @@ def test_controller_exception_falls_back_to_the_previous_plan():
 
 
 @pytest.mark.timeout(30)
+def test_a_device_watchdog_trip_mid_run_is_reported_as_completed_with_faults(monkeypatch):
+    # the firmware's ack says its own watchdog zeroed the outputs since the last ack: the plant lost
+    # its pressures for a while, so the run must not be reported as a clean one
+    from softkoop.hardware import Ack
+
+    loop, rig, ctrl = make()
+    write, n = rig.output.write, {"calls": 0}
+
+    def acks_a_trip_once(volts, seq):
+        ack = write(volts, seq)
+        n["calls"] += 1
+        return Ack(ack.seq, ack.ok, ack.volts, "watchdog") if n["calls"] == 4 else ack
+    monkeypatch.setattr(rig.output, "write", acks_a_trip_once)
+    with loop:
+        rep = loop.run(n_ticks=8)
+    assert rep.ticks == 8 and rep.faults["DEVICE_WATCHDOG"] == 1
+    assert rep.status is LoopStatus.COMPLETED_WITH_FAULTS
+    assert rep.message == "completed with faults: DEVICE_WATCHDOG x1"
+    assert_safe(rig)
+
+
+@pytest.mark.timeout(30)
 def test_absurd_commands_never_reach_the_device(tmp_path):
     script = {2: ("u", 1e6), 3: ("u", -5.0), 4: ("u", np.nan), 5: ("u", [1.0, 2.0, 3.0]), 6: ("u", np.inf)}
     rec = Recorder(tmp_path / "r.sqlite", 2, 2)

@@ -11,8 +11,9 @@ raises, passes the command through the :class:`~softkoop.hardware.SafetyFilter`,
 checks the acknowledged value, and records the row. ``max_consecutive_errors`` ticks in a row
 with a controller error, an overrun, an invalid command or a stale measurement stop the run with
 ``TOO_MANY_ERRORS``. A run that reaches its last tick ends ``COMPLETED``, or
-``COMPLETED_WITH_FAULTS`` if on any tick the controller's answer was invalid or the controller
-raised (:data:`~softkoop.hardware.settings.CONTROLLER_FAULTS`); overruns alone leave it
+``COMPLETED_WITH_FAULTS`` if on any tick the controller's answer was invalid, the controller
+raised, or the device's own watchdog zeroed the outputs
+(:data:`~softkoop.hardware.settings.COMPLETION_FAULTS`); overruns alone leave it
 ``COMPLETED`` (a loaded host overruns once in a while, and the shifted plan is the designed answer)
 and are counted in the report and its message. A :class:`~softkoop.hardware.Watchdog` zeroes the
 pressures when the heartbeat or the measurements go stale. ``safe_state()`` is called in
@@ -43,7 +44,7 @@ from ._threads import DaemonWorker, close_quietly
 from .clock import MonotonicClock
 from .interfaces import HardwareFault
 from .safety import Fault, SafetyFilter
-from .settings import CONTROLLER_FAULTS, PERSISTENT, LoopReport, LoopSettings, LoopStatus
+from .settings import COMPLETION_FAULTS, PERSISTENT, LoopReport, LoopSettings, LoopStatus
 from .watchdog import Watchdog
 
 __all__ = ["LoopSettings", "LoopStatus", "LoopReport", "ControlLoop"]
@@ -68,10 +69,11 @@ class _Run:
 
 
 def _completion(run: _Run) -> tuple[LoopStatus, str]:
-    """Status and message of a run that reached its last tick (see :data:`CONTROLLER_FAULTS`)."""
-    counted = {n: run.counts[n] for n in ("CMD_INVALID", "CONTROLLER_ERROR", "OVERRUN") if run.counts[n]}
+    """Status and message of a run that reached its last tick (see :data:`COMPLETION_FAULTS`)."""
+    counted = {n: run.counts[n] for n in ("CMD_INVALID", "CONTROLLER_ERROR", "DEVICE_WATCHDOG", "OVERRUN")
+               if run.counts[n]}
     text = ", ".join(f"{n} x{c}" for n, c in counted.items())
-    if any(run.counts[f.name] for f in Fault if f and f in CONTROLLER_FAULTS):
+    if any(run.counts[f.name] for f in Fault if f and f in COMPLETION_FAULTS):
         message = f"completed with faults: {text}"
         if run.problem:
             message += f" (last invalid answer: {run.problem})"

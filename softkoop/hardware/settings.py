@@ -15,7 +15,7 @@ import numpy as np
 from .._validation import check_int, check_positive
 from .safety import Fault
 
-__all__ = ["PERSISTENT", "CONTROLLER_FAULTS", "LoopSettings", "LoopStatus", "LoopReport"]
+__all__ = ["PERSISTENT", "COMPLETION_FAULTS", "LoopSettings", "LoopStatus", "LoopReport"]
 
 #: fault bits that count towards ``max_consecutive_errors``
 PERSISTENT = Fault.CONTROLLER_ERROR | Fault.OVERRUN | Fault.CMD_INVALID | Fault.MEAS_STALE
@@ -92,11 +92,13 @@ class LoopSettings:
 
 #: fault bits that, seen on any tick of a run that otherwise ran to its end, make its status
 #: ``COMPLETED_WITH_FAULTS``: the controller's answer could not be used (an invalid answer applied
-#: zero, an error applied the shifted previous plan). Overruns, deadline misses, stale or invalid
-#: measurements and missing acknowledgements are timing and transport hiccups that a loaded host
-#: or a lossy link produce once in a while: they are counted in ``LoopReport.faults`` (and stop
-#: the run when they persist) but leave the status ``COMPLETED``.
-CONTROLLER_FAULTS = Fault.CMD_INVALID | Fault.CONTROLLER_ERROR
+#: zero, an error applied the shifted previous plan), or the device's own watchdog zeroed the
+#: outputs mid-run (``DEVICE_WATCHDOG``: the plant lost its pressures for a while, so the recorded
+#: run is not the commanded one). Overruns, deadline misses, stale or invalid measurements and
+#: missing acknowledgements are timing and transport hiccups that a loaded host or a lossy link
+#: produce once in a while: they are counted in ``LoopReport.faults`` (and stop the run when they
+#: persist) but leave the status ``COMPLETED``.
+COMPLETION_FAULTS = Fault.CMD_INVALID | Fault.CONTROLLER_ERROR | Fault.DEVICE_WATCHDOG
 
 
 class LoopStatus(enum.Enum):
@@ -111,8 +113,9 @@ class LoopStatus(enum.Enum):
     COMPLETED_WITH_FAULTS
         Every tick ran, but on at least one tick the controller's answer was invalid
         (``CMD_INVALID``: zero applied) or the controller raised (``CONTROLLER_ERROR``: the shifted
-        previous plan applied), fewer times in a row than ``max_consecutive_errors``; the message
-        counts them.
+        previous plan applied), fewer times in a row than ``max_consecutive_errors``, or the device
+        reported that its own watchdog zeroed the outputs (``DEVICE_WATCHDOG``); the message counts
+        them.
     FAULT
         A fault stopped the run early (``LoopReport.fault`` says which); outputs zeroed.
     INTERRUPTED
@@ -132,7 +135,7 @@ class LoopReport:
     ``lateness`` (wake-up time minus the tick's original deadline, before any skip) and
     ``solve_times`` are per tick (s); ``faults`` counts every fault bit seen;
     ``fault`` is what stopped the loop (``Fault.NONE`` if it ran to its end: ``status`` is then
-    ``COMPLETED`` or, if a bit of :data:`CONTROLLER_FAULTS` was seen, ``COMPLETED_WITH_FAULTS``).
+    ``COMPLETED`` or, if a bit of :data:`COMPLETION_FAULTS` was seen, ``COMPLETED_WITH_FAULTS``).
     """
 
     status: LoopStatus
