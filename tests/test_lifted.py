@@ -71,6 +71,32 @@ def test_accumulated_normal_equations_equal_the_dense_regressor(products, chunk,
     np.testing.assert_allclose(acc.R, ref.R, rtol=1e-12, atol=1e-12 * np.abs(ref.R).max())
 
 
+class _PlainLift:
+    """A lift with no ``features_into``: the fast path falls back to ``lift(X).T``."""
+
+    def __init__(self, g):
+        self.g, self.n_features = g, g.n_features
+
+    def __call__(self, X):
+        return self.g(X)
+
+
+@pytest.mark.parametrize("products", [False, True])
+@pytest.mark.parametrize("chunk", [7, 64, 10**6])
+@pytest.mark.parametrize("plain", [False, True], ids=["features_into", "plain lift"])
+def test_many_short_trajectories_and_a_lift_without_features_into(products, chunk, plain):
+    """40 trajectories of 5 pairs: a run of consecutive pairs ends every 5 pairs (39 ends in one chunk
+    of 200, below the 64 above which a chunk's targets are lifted on their own), so the cross term is
+    the sum of many products of shifted views, plus each run's last target."""
+    P = snapshot_pairs(_trajectories(n_traj=40, T=(8,) * 40), n_delays=2)
+    assert len(P) == 200
+    g = _lift(P)
+    Phi, Y = _dense(P, g, products)
+    acc = accumulate_lifted(P, _PlainLift(g) if plain else g, chunk, products=products)
+    np.testing.assert_allclose(acc.G, Phi.T @ Phi, rtol=1e-12, atol=1e-12 * np.abs(Phi.T @ Phi).max())
+    np.testing.assert_allclose(acc.R, Phi.T @ Y, rtol=1e-12, atol=1e-12 * np.abs(Phi.T @ Y).max())
+
+
 def test_overlap_off_gives_the_same_sums():
     P = snapshot_pairs(_trajectories(), n_delays=1)
     g = _lift(P)

@@ -241,6 +241,23 @@ def test_one_sample_path_equals_the_batch_path():
             np.testing.assert_allclose(lift(X[k]), batch[k], rtol=1e-13, atol=1e-14)
 
 
+def test_features_into_writes_the_transpose_into_a_row_slice_of_a_buffer():
+    import numpy as np
+
+    from softkoop.koopman.lifting import Monomials
+
+    lift = Monomials(3, n_vars=4, center=[0.1, -0.2, 0.0, 0.3], scale=[1.0, 2.0, 0.5, 1.5])
+    X = np.random.default_rng(7).uniform(-1, 1, (9, 4))
+    buf = np.full((lift.n_features + 3, 12), -7.0)
+    out = lift.features_into(X, buf[2:2 + lift.n_features, 1:10])   # unit-stride rows, row stride 12
+    np.testing.assert_array_equal(out, lift(X).T)
+    assert np.all(buf[:2] == -7.0) and np.all(buf[:, 0] == -7.0) and np.all(buf[:, 10:] == -7.0)
+    with pytest.raises(ValueError, match=r"out: expected a float array of shape \(35, 9\) with unit-stride rows"):
+        lift.features_into(X, np.empty((9, 35)).T)
+    with pytest.raises(ValueError, match=r"out: expected a float array of shape \(35, 9\)"):
+        lift.features_into(X, np.empty((35, 8)))
+
+
 # -- the Lift protocol, input checks and the size limit (issue 10 sec. 3, issue 13 rows 14 and 19) --
 def test_every_lift_satisfies_the_protocol_with_one_bind_signature():
     import inspect

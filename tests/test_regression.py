@@ -46,6 +46,24 @@ def test_scaled_gram_has_unit_rms_columns():
     np.testing.assert_allclose(Rs, np.diag(scale) @ acc.R, rtol=1e-12)
 
 
+def test_feature_major_chunks_give_the_same_normal_equations():
+    Phi, Y = _problem()
+    ref = accumulate([(Phi, Y)], 6, 3)
+    acc = GramAccumulator(6, 3)
+    for s in range(0, len(Phi), 17):     # Phi^T chunks, C-ordered and (a column slice) not contiguous
+        Pt = np.ascontiguousarray(Phi[s:s + 17].T) if s % 2 else np.ascontiguousarray(Phi.T)[:, s:s + 17]
+        acc.add_feature_major(Pt, Pt @ Y[s:s + 17])
+    assert acc.count == ref.count == len(Phi)
+    np.testing.assert_allclose(acc.G, ref.G, rtol=1e-12)
+    np.testing.assert_allclose(acc.R, ref.R, rtol=1e-12)
+    with pytest.raises(ValueError, match=r"Phit/cross: expected \(6, k\) and \(6, 3\), received \(5, 4\)"):
+        acc.add_feature_major(np.ones((5, 4)), np.ones((6, 3)))
+    bad = np.ones((6, 4))
+    bad[2, 1] = np.inf
+    with pytest.raises(ValueError, match="Phit/cross: expected finite lifted data"):
+        GramAccumulator(6, 3).add_feature_major(bad, np.ones((6, 3)))
+
+
 def test_accumulator_rejects_bad_chunks():
     acc = GramAccumulator(2, 1)
     with pytest.raises(ValueError, match="Y: expected 5 rows like Phi, received 4"):

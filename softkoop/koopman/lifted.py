@@ -34,12 +34,16 @@ def accumulate_lifted(pairs: SnapshotPairs, lift: Any, chunk: int, *, products: 
     The accumulator :func:`~softkoop.koopman.regression.accumulate_pairs` builds from these regressor and
     target functions (equal up to the rounding of the BLAS sums), for less work:
 
+    * the regressor is written feature-major (``Phi^T``, one contiguous row per feature) into a
+      preallocated chunk buffer: a :class:`~softkoop.koopman.lifting.Monomials` lift writes its
+      features there directly (``features_into``), the products ``g(x) u_j`` go straight into row
+      slices, and the buffer goes to ``dsyrk`` as is (no transpose, no temporaries, no concatenation);
     * each state is lifted once: where pair k + 1 starts at the state pair k ends in (consecutive
-      pairs of a trajectory; exact equality of the rows), the target row of pair k is copied from the
-      lifted regressor row of pair k + 1; only the other targets (a trajectory's last pair) are lifted
-      on their own (all of a chunk's targets when most of its pairs are not consecutive);
-    * the regressor is written into a preallocated C-ordered chunk buffer, the products ``g(x) u_j``
-      straight into its column slices (no temporaries, no concatenation), and goes to ``dsyrk`` as is;
+      pairs of a trajectory; exact equality of the rows), the target of pair k *is* the lifted
+      regressor column of pair k + 1, so ``Phi^T Y`` is formed from two shifted views of the same
+      buffer, one product per run of consecutive pairs; only the targets at the end of a run (a
+      trajectory's last pair, the chunk's last pair) are lifted on their own. A chunk whose pairs are
+      mostly not consecutive has all its targets lifted into a buffer of their own;
     * with ``overlap`` the next chunk is lifted in a helper thread (into the other of two buffers)
       while BLAS accumulates the current one.
 
@@ -71,31 +75,52 @@ def accumulate_lifted(pairs: SnapshotPairs, lift: Any, chunk: int, *, products: 
     nf = N + m + (N * m if products else 0)
     chunk = max(1, min(int(chunk), K))
     slots = 2 if overlap and K > chunk else 1
-    bufs = [np.empty((chunk + 1, nf)) for _ in range(slots)]   # row n: the lift of the chunk's last x_next
-    ybufs = [np.empty((chunk, N)) for _ in range(slots)]
+    bufs = [np.empty((nf, chunk)) for _ in range(slots)]       # Phi^T of a chunk
+    ybufs: list[np.ndarray | None] = [None] * slots             # targets of non-consecutive chunks
+    into = getattr(lift, "features_into", None)
 
-    def make(s: int, slot: int) -> tuple[np.ndarray, np.ndarray]:
-        e = min(K, s + chunk)
-        n, Z = e - s, bufs[slot]
-        Y, us = ybufs[slot][:n], u[s:e]
-        brk = np.flatnonzero(np.any(xn[s:e - 1] != x[s + 1:e], axis=1))
-        Z[:n, :N] = lift(x[s:e])
-        Z[:n, N:N + m] = us
-        if products:
-            G = Z[:n, :N]
-            for j in range(m):
-                np.multiply(G, us[:, j:j + 1], out=Z[:n, N + m + j * N:N + m + (j + 1) * N])
-        if brk.size > n // 2:                   # mostly not consecutive: the targets on their own
-            Y[:] = lift(xn[s:e])
+    def lift_t(X: np.ndarray, out: np.ndarray) -> None:
+        if into is not None:
+            into(X, out)
         else:
-            Z[n, :N] = lift(xn[e - 1:e])[0]
-            Y[:] = Z[1:n + 1, :N]
-            if brk.size:
-                Y[brk] = lift(xn[s + brk])
-        return Z[:n], Y
+            out[:] = lift(X).T
+
+    def make(s: int, slot: int):
+        e = min(K, s + chunk)
+        n = e - s
+        Zt = bufs[slot] if n == chunk else np.empty((nf, n))    # contiguous for dsyrk
+        us = u[s:e]
+        lift_t(x[s:e], Zt[:N])
+        Zt[N:N + m] = us.T
+        if products:
+            G, ut = Zt[:N], Zt[N:N + m]
+            for j in range(m):
+                np.multiply(G, ut[j], out=Zt[N + m + j * N:N + m + (j + 1) * N])
+        ends = np.flatnonzero(np.any(xn[s:e - 1] != x[s + 1:e], axis=1))
+        if ends.size > min(64, n // 2):       # mostly not consecutive: every target lifted on its own
+            if ybufs[slot] is None or ybufs[slot].shape[1] < n:
+                ybufs[slot] = np.empty((N, chunk))
+            Yt = ybufs[slot][:, :n]
+            lift_t(xn[s:e], Yt)
+            return Zt, Yt, None, None
+        ends = np.append(ends, n - 1)         # runs of consecutive pairs end here
+        return Zt, None, ends, lift(xn[s + ends])
+
+    def consume(data, slot: int) -> None:
+        Zt, Yt, ends, Yends = data
+        if Yt is not None:
+            cross = Zt @ Yt.T
+        else:
+            cross = Zt[:, ends] @ Yends       # the targets of the runs' last pairs
+            a = 0
+            for b in ends:                    # pairs a..b-1: their targets are the columns a+1..b
+                if b > a:
+                    cross += Zt[:, a:b] @ Zt[:N, a + 1:b + 1].T
+                a = b + 1
+        acc.add_feature_major(Zt, cross)
 
     acc = GramAccumulator(nf, N)
-    _pipeline(range(0, K, chunk), make, lambda chunk_data, slot: acc.add(*chunk_data), slots == 2)
+    _pipeline(range(0, K, chunk), make, consume, slots == 2)
     return acc
 
 

@@ -277,6 +277,20 @@ class Monomials:
         Z = Zt.T
         return Z[0].copy() if single else Z
 
+    def features_into(self, X: Any, out: np.ndarray) -> np.ndarray:
+        """Evaluate the basis feature-major into ``out``: ``X (k, n_vars)`` -> ``out (n_features, k)``,
+        the transpose of ``self(X)``, with no temporary of that size (each feature row is written by
+        one contiguous multiply). ``out`` needs unit-stride rows (a row slice of a larger buffer
+        will do). Returns ``out``."""
+        self._require_bound()
+        X, _ = _as_samples("X", X, self.n_vars)
+        if out.shape != (self.n_features, X.shape[0]) or out.strides[1] != out.itemsize:
+            raise ValueError(f"out: expected a float array of shape ({self.n_features}, {X.shape[0]}) with "
+                             f"unit-stride rows, received shape {out.shape}, strides {out.strides}")
+        self._normalized_features(X, out)
+        out[: self.n_vars] = X.T
+        return out
+
     def _one_sample(self, x: np.ndarray) -> np.ndarray:
         """One sample from a table of powers: a few array operations instead of one per feature
         (what a controller calls every step)."""
@@ -288,13 +302,14 @@ class Monomials:
         z[: self.n_vars] = x
         return z
 
-    def _normalized_features(self, X: np.ndarray) -> np.ndarray:
-        """Feature-major ``(N, k)`` monomials of the normalized variables (identity rows normalized too)."""
+    def _normalized_features(self, X: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Feature-major ``(N, k)`` monomials of the normalized variables (identity rows normalized too),
+        written into ``out`` if given."""
         n = self.n_vars
         Xt = X.T if self.center is None else (X - self.center).T / self.scale[:, None]
         Xt = np.ascontiguousarray(Xt)
         # one contiguous multiply per feature: no gather temporaries
-        Zt = np.empty((self.n_features, X.shape[0]))
+        Zt = np.empty((self.n_features, X.shape[0])) if out is None else out
         Zt[:n] = Xt
         if self.constant:
             Zt[n] = 1.0

@@ -140,12 +140,32 @@ class GramAccumulator:
             blas.dsyrk(1.0, np.asfortranarray(Phi), beta=1.0, c=self._G, trans=1, overwrite_c=1)
         self._sym = False
         self.R += Phi.T @ Y
-        self.count += Phi.shape[0]
-        self.weight += Phi.shape[0]
+        self._counted(Phi.shape[0], "Phi/Y")
+
+    def _counted(self, k: int, what: str) -> None:
+        """Count ``k`` added rows; a NaN or inf anywhere in them has reached ``G``'s diagonal or ``R``."""
+        self.count += k
+        self.weight += k
         if not (np.isfinite(np.diagonal(self._G)).all() and np.isfinite(self.R).all()):
             self.corrupt = True
-            raise ValueError("Phi/Y: expected finite lifted data, received NaN or inf "
+            raise ValueError(f"{what}: expected finite lifted data, received NaN or inf "
                              "(check the snapshots, or lower the degree of the lift)")
+
+    def add_feature_major(self, Phit: np.ndarray, cross: np.ndarray) -> None:
+        """Add one chunk of ``k`` rows given feature-major: ``Phit = Phi^T (n_features, k)`` and the
+        caller's ``cross = Phi^T Y (n_features, n_targets)`` (for a caller that forms it without a
+        target array, e.g. from shifted views of ``Phit``). A C-contiguous ``Phit`` goes to ``dsyrk``
+        with no copy. Non-finite values are found as in :meth:`add`."""
+        nf, nt = self.R.shape
+        if Phit.ndim != 2 or Phit.shape[0] != nf or cross.shape != (nf, nt):
+            raise ValueError(f"Phit/cross: expected ({nf}, k) and ({nf}, {nt}), received {Phit.shape} and "
+                             f"{cross.shape}")
+        # Phit.T is the Fortran-ordered (k, n_features) Phi; trans=1 forms Phi^T Phi
+        blas.dsyrk(1.0, Phit.T if Phit.flags.c_contiguous else np.asfortranarray(Phit.T), beta=1.0,
+                   c=self._G, trans=1, overwrite_c=1)
+        self._sym = False
+        self.R += cross
+        self._counted(Phit.shape[1], "Phit/cross")
 
     def scaled(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(G_s, R_s, scale)`` with unit-RMS columns: ``G_s = D G D``, ``R_s = D R``."""
