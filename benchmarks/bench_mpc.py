@@ -66,7 +66,8 @@ def reference(T, n_ref, seed):
 class Recorder:
     """Wraps a controller's DaqpQP to record what each solve hands to ``daqp.Model``: H (or None),
     f, and the bounds only when DaqpQP passes them on (a different array object than the last call's,
-    see :meth:`softkoop.mpc.condensed.DaqpQP.solve`)."""
+    see :meth:`softkoop.mpc.condensed.DaqpQP.solve`). Used on an untimed run only
+    (:func:`recorded_and_timed`)."""
 
     def __init__(self, solver):
         self.solver, self.calls = solver, []
@@ -120,6 +121,21 @@ def run_linear(ctl, A, B, ref, z0, steps, bilinear_H=None, log=None):
             z_next += np.einsum("j,jik,k->i", res.u, bilinear_H, z)
         z = z_next
     return np.array(times)
+
+
+def recorded_and_timed(build, A, B, ref, z0, steps, bilinear_H=None):
+    """The same closed loop twice, on two controllers from ``build()``: first with a :class:`Recorder`
+    on its solver (the DAQP calls for "bare", the states for "floor"), then timed with nothing added
+    to the step (the recorder's copies would otherwise count as the controller's time). The loop is
+    deterministic; the two runs' states are checked to be equal. Returns ``(times, calls, ctl, log)``."""
+    ctl = build()
+    rec, log = Recorder(ctl._solver), []
+    run_linear(ctl, A, B, ref, z0, steps, bilinear_H=bilinear_H, log=log)
+    ctl, log2 = build(), []
+    t = run_linear(ctl, A, B, ref, z0, steps, bilinear_H=bilinear_H, log=log2)
+    if not all(np.array_equal(a[0], b[0]) for a, b in zip(log, log2)):
+        raise RuntimeError("the recorded and the timed closed loops differ; the bare row would not replay them")
+    return t, rec.calls, ctl, log
 
 
 def _floor(log, qp_data, H0, lo, hi, m):
@@ -201,10 +217,8 @@ def bench_kmpc(N, m, Nh, steps, seed, label, repeats=3):
     W = MPCWeights(running=0.1, terminal=100.0, input=1e-4)   # (4.17) plus a small input weight
 
     def run():
-        ctl = KMPC.from_matrices(A, B, C, Nh, W, u_bounds=(-1.0, 1.0))
-        rec, log = Recorder(ctl._solver), []
-        t = run_linear(ctl, A, B, reference(steps + Nh + 1, 2, seed), np.zeros(N), steps, log=log)
-        return t, rec.calls, ctl, log
+        return recorded_and_timed(lambda: KMPC.from_matrices(A, B, C, Nh, W, u_bounds=(-1.0, 1.0)),
+                                  A, B, reference(steps + Nh + 1, 2, seed), np.zeros(N), steps)
     t, tb, tf = _interleaved(run, repeats, floor_kmpc)
     return [(label, "softkoop KMPC.step", *stats(t)), (label, "bare daqp.Model", *stats(tb)),
             (label, "floor: f, update+solve, projection", *stats(tf))], (A, B, C, W)
@@ -216,10 +230,8 @@ def bench_kbmpc(N, m, Nh, steps, seed, label, repeats=3):
     W = MPCWeights(running=10.0, terminal=100.0, input=1e-3)
 
     def run():
-        ctl = KBMPC.from_matrices(A, B, C, Nh, W, H=H, u_bounds=(-1.0, 1.0))
-        rec, log = Recorder(ctl._solver), []
-        t = run_linear(ctl, A, B, reference(steps + Nh + 1, 2, seed), np.zeros(N), steps, bilinear_H=H, log=log)
-        return t, rec.calls, ctl, log
+        return recorded_and_timed(lambda: KBMPC.from_matrices(A, B, C, Nh, W, H=H, u_bounds=(-1.0, 1.0)),
+                                  A, B, reference(steps + Nh + 1, 2, seed), np.zeros(N), steps, bilinear_H=H)
     t, tb, tf = _interleaved(run, repeats, floor_kbmpc)
     return [(label, "softkoop KBMPC.step", *stats(t)), (label, "bare daqp.Model (H and f updated)", *stats(tb)),
             (label, "floor: Markov stack, f, H, update+solve, projection", *stats(tf))]
