@@ -65,5 +65,5 @@ benchmarks/.venv-pykoop/.installed: benchmarks/requirements-pykoop.txt
 
 ## Everything book/build.py and book/check.py write (results/*.json are committed and stay).
 clean:
-	rm -rf book/_build book/scorecard.md book/thesis_index.md book/*.ipynb
+	rm -rf book/_build book/scorecard.md book/performance.md book/thesis_index.md book/*.ipynb
 	find book/api -name '*.md' ! -name index.md -delete

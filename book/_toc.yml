@@ -28,6 +28,7 @@ parts:
   - caption: Reference
     chapters:
       - file: scorecard
+      - file: performance
       - file: thesis_index
       - file: bibliography
       - file: api/index

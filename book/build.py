@@ -10,13 +10,15 @@ Usage: ``python book/build.py [--fast] [--only NAME ...] [--no-execute] [--no-ht
   plotly.js (``book/_static/vendor/plotly.min.js``, cached by the browser) instead of 4.8 MB inline. The
   path is relative to the page, so every chapter notebook must sit at the root of the book (checked).
 * ``results/*.json`` become ``book/scorecard.md`` (chapter titles and section links read from the
-  executed notebooks); ``book/api/<subpackage>.md`` are written from each subpackage's ``__all__``.
+  executed notebooks); ``results/bench_*.json`` (the last ``make bench``) become ``book/performance.md``;
+  ``book/api/<subpackage>.md`` are written from each subpackage's ``__all__``.
 * ``jupyter-book build book -W`` turns every Sphinx warning into an error; all assets are local.
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import re
 import subprocess
@@ -125,6 +127,164 @@ def thesis_index_page() -> str:
                                                     chapter_link=lambda stem: f"{{doc}}`{_short(stem)} <{stem}>`"))
 
 
+#: The order of the sections of the "Performance" page (by benchmark name); others follow, sorted.
+BENCH_ORDER = ("mpc", "fit", "fit_loads", "distributed", "lift", "recursive", "hardware", "three_link", "soft_arm")
+#: Row fields that have their own column (or the intro) on the "Performance" page; the rest are notes.
+_BENCH_COLUMNS = {"case", "ours_s", "baseline_s", "baseline_name", "ratio", "peak_mb", "cpu_model", "load_avg",
+                  "machine"}
+
+
+def _fmt_si(value: float, unit: str) -> str:
+    """``value`` (in ``unit``) with the SI prefix that suits it: ``1.75e-05, "s"`` -> ``17.5 µs``."""
+    if not math.isfinite(value):
+        return f"{value} {unit}"
+    a = abs(float(f"{value:.3g}"))                    # rounded first: 0.9996 s is 1.00 s, not 1000 ms
+    factor, prefix = next(((f, p) for f, p in ((1, ""), (1e3, "m"), (1e6, "µ"), (1e9, "n"))
+                           if a == 0 or a * f >= 1), (1e12, "p"))
+    return f"{_fmt_num(value * factor)} {prefix}{unit}"
+
+
+def _fmt_time(seconds: float | None) -> str:
+    """A time in the unit that suits it: ``1.75e-05`` -> ``17.5 µs``, ``0.00488`` -> ``4.88 ms``."""
+    return "" if seconds is None else _fmt_si(seconds, "s")
+
+
+def _fmt_num(value: float, digits: int = 3) -> str:
+    """``value`` with ``digits`` significant digits (more for integer parts), no exponent from 1e-3 to 1e6."""
+    if not math.isfinite(value) or not 1e-3 <= abs(value) < 1e6:
+        return f"{value:.{digits}g}"
+    value = float(f"{value:.{digits}g}")             # rounded first: 0.9996 is 1.00, not 1.000
+    a = abs(value)
+    decimals = max(0, digits - 1 - math.floor(math.log10(a)))
+    return f"{round(value, decimals):.{decimals}f}"
+
+
+def _fmt_ratio(ratio: float | None) -> str:
+    """Ours / baseline as ``2.06x`` (two decimals below 10, significant digits below 0.1)."""
+    if ratio is None:
+        return ""
+    ratio = float(f"{ratio:.3g}") if math.isfinite(ratio) else ratio
+    if not math.isfinite(ratio) or abs(ratio) >= 10:
+        return f"{_fmt_num(ratio)}x"
+    return f"{ratio:.2f}x" if abs(ratio) >= 0.1 or ratio == 0 else f"{_fmt_num(ratio, 2)}x"
+
+
+def _fmt_mb(mb: float | None) -> str:
+    """A memory size in MB: ``45.9`` -> ``46 MB``, ``3.25`` -> ``3.2 MB``."""
+    return "" if mb is None else f"{mb:.1f} MB" if mb < 10 else f"{mb:.0f} MB"
+
+
+def _md_cell(text: object) -> str:
+    """``text`` as the content of a pipe-table cell: ``|`` and Markdown/MyST markup characters escaped."""
+    text = " ".join(str(text).split())
+    return re.sub(r"([\\|`*_\[\]<>{}$~&#])", r"\\\1", text)
+
+
+def _is_number(v: object) -> bool:
+    """Whether ``v`` is an int or float (not a bool)."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _note(key: str, value: object) -> str | None:
+    """One entry of the notes column (``p95 4.88 ms``), or None when ``value`` is not shown."""
+    name, unit = key, None
+    for suffix in ("_s", "_ms", "_mb", "_hz", "_m"):
+        if key.endswith(suffix) and len(key) > len(suffix):
+            name, unit = key[: -len(suffix)], suffix[1:]
+            break
+    name = name.replace("_", " ")
+
+    def one(v: float) -> str:
+        if unit == "s":
+            return _fmt_time(v)
+        if unit == "ms":
+            return _fmt_time(v / 1e3)
+        if unit == "mb":
+            return _fmt_mb(v)
+        if unit == "hz":
+            return f"{_fmt_num(v)} Hz"
+        if unit == "m":
+            return _fmt_si(v, "m")
+        return str(v) if isinstance(v, int) else _fmt_num(v)
+
+    if _is_number(value):
+        return f"{name} {one(value)}"
+    if isinstance(value, bool):
+        return f"{name} {'yes' if value else 'no'}"
+    if isinstance(value, list) and 0 < len(value) <= 4 and all(_is_number(v) for v in value):
+        return f"{name} {', '.join(one(v) for v in value)}"
+    if isinstance(value, dict) and value and all(_is_number(v) for v in value.values()):
+        return f"{name} " + ", ".join(f"{k} {one(v)}" for k, v in value.items())
+    if key == "error" and value:
+        return f"error: {value}"
+    return None
+
+
+def performance_page(results_dir: Path | str = RESULTS) -> str:
+    """The "Performance" page: every ``bench_*.json`` of ``results_dir`` as one table per benchmark.
+
+    Parameters
+    ----------
+    results_dir : Path or str
+        Folder holding the ``bench_<name>.json`` files that ``make bench`` writes (default ``results/``).
+
+    Returns
+    -------
+    str
+        The page in MyST Markdown: one H1, an intro naming the machine and the load, then one H2 section per
+        benchmark (order :data:`BENCH_ORDER`, then any other by name) with a pipe table case | ours |
+        baseline | ratio | peak memory | load | notes. Times are in the unit that suits each value, missing
+        values are empty cells. A folder without bench files gives a page that says so.
+    """
+    results_dir = Path(results_dir)
+    groups: dict[str, list[dict]] = {}
+    sources: dict[str, list[str]] = {}
+    for f in sorted(results_dir.glob("bench_*.json")):
+        data = json.loads(f.read_text())
+        name = str(data.get("benchmark") or f.stem[len("bench_"):])
+        groups.setdefault(name, []).extend(r for r in data.get("rows", []) if isinstance(r, dict))
+        sources.setdefault(name, []).append(f"`{f.name}`")
+    head = "# Performance\n\n"
+    rows = [r for rs in groups.values() for r in rs]
+    if not rows:
+        return (head + f"No benchmark results: there is no `bench_*.json` with rows in `{results_dir.name}/`. "
+                "Run `make bench` to measure them; `book/build.py` builds this page from them.\n")
+    cpus = sorted({str(r["cpu_model"]) for r in rows if r.get("cpu_model")})
+    cores = sorted({m.group(1) for r in rows if (m := re.search(r"\((\d+) cores?\)", str(r.get("machine") or "")))},
+                   key=int)
+    machine = ", ".join(cpus) or "an unrecorded CPU"
+    if cores:
+        machine += f" ({' or '.join(cores)} cores)"
+    loads = [r["load_avg"] for r in rows if _is_number(r.get("load_avg"))]
+    load = f" under a 1-minute load average of {min(loads):.1f} to {max(loads):.1f}" if loads else ""
+    intro = (f"The numbers of the last `make bench` run committed in `results/` (`bench_*.json`). Each row times "
+             "softkoop (*ours*) against a baseline measured in the same run on the same machine, so the "
+             "*ratio* (ours / baseline; below 1 is faster) is the number that counts. Absolute times are "
+             f"those of the machine that ran the benchmarks, {_md_cell(machine)}{load} (the *load* column is "
+             "the load average when the row was written), and move with it. To measure again, run "
+             "`make bench`: it rewrites `results/bench_*.json`, from which `book/build.py` rebuilds this page. "
+             "The *notes* column lists the other values a benchmark records.\n")
+    order = [n for n in BENCH_ORDER if n in groups] + sorted(n for n in groups if n not in BENCH_ORDER)
+    sections = []
+    for name in order:
+        lines = [f"## {_md_cell(name)}", "", f"From {', '.join(sources[name])}.", "",
+                 "| case | ours | baseline | ratio | peak memory | load | notes |",
+                 "|:--|--:|:--|--:|--:|--:|:--|"]
+        for r in groups[name]:
+            base = _fmt_time(r["baseline_s"]) if _is_number(r.get("baseline_s")) else ""
+            if r.get("baseline_name"):
+                base = f"{base} ({r['baseline_name']})" if base else f"({r['baseline_name']})"
+            notes = [n for k, v in r.items() if k not in _BENCH_COLUMNS and (n := _note(k, v))]
+            cells = [r.get("case", ""),
+                     _fmt_time(r["ours_s"]) if _is_number(r.get("ours_s")) else "", base,
+                     _fmt_ratio(r["ratio"]) if _is_number(r.get("ratio")) else "",
+                     _fmt_mb(r["peak_mb"]) if _is_number(r.get("peak_mb")) else "",
+                     f"{r['load_avg']:.1f}" if _is_number(r.get("load_avg")) else "", "; ".join(notes)]
+            lines.append("| " + " | ".join(_md_cell(c) for c in cells) + " |")
+        sections.append("\n".join(lines) + "\n")
+    return head + intro + "\n" + "\n".join(sections)
+
+
 def _short(stem: str) -> str:
     """A short chapter label: ``ch3_2_three_link`` -> ``Ch. 3.2``, ``hw_running_on_hardware`` -> ``Hardware``."""
     parts = stem.split("_")
@@ -188,6 +348,7 @@ def main() -> int:
 
     write_pages(softkoop._SUBPACKAGES)
     (BOOK / "thesis_index.md").write_text(thesis_index_page())
+    (BOOK / "performance.md").write_text(performance_page(RESULTS))   # the committed bench_*.json, also with --fast
     files = [f for f in sorted(results_dir.glob("*.json")) if f.stem in present]   # not bench_*.json
     titles, link = scorecard_links([f.stem for f in files])
     (BOOK / "scorecard.md").write_text(scorecard_markdown(files, titles=titles, link=link))
