@@ -149,7 +149,9 @@ for (const rel of cfg.pages) {
   }
   const shot = path.join(cfg.shots, rel.replace(/[\\/]/g, "__").replace(/\.html$/, ".png"));
   try {
-    await page.screenshot({ path: shot, fullPage: true, captureBeyondViewport: true });
+    // captureBeyondViewport: true renders the theme's sticky sidebars out of place: the article is
+    // shifted about 330 px left, off the image. false makes puppeteer resize the viewport to the page.
+    await page.screenshot({ path: shot, fullPage: true, captureBeyondViewport: false });
     rec.screenshot = shot;
   } catch (e) { rec.screenshot = null; rec.console_errors.push("screenshot: " + e.message.slice(0, 120)); }
   report.push(rec);
