@@ -95,6 +95,35 @@ def _sweep_point(lam, files):
     return lam, int(np.sum(m.A_ == 0))
 
 
+def test_threads_of_one_process_read_npz_files_one_at_a_time(tmp_path, monkeypatch):
+    """numpy parses .npy headers with ast.literal_eval, which CPython 3.11 cannot run in two threads at
+    once (SystemError "AST constructor recursion depth mismatch", gh-106905; it failed the cluster test
+    above once in 8 suite runs under load, with LocalCluster(processes=False)). load_trajectories holds
+    a lock while it reads: 8 threads never read concurrently, and each gets its trajectory."""
+    import threading
+    import time
+    from concurrent.futures import ThreadPoolExecutor
+
+    files = _files(tmp_path, _trajs(n_traj=8, T=20))
+    inside, peak, lock = [0], [0], threading.Lock()
+    real_load = np.load
+
+    def slow_load(*args, **kwargs):
+        with lock:
+            inside[0] += 1
+            peak[0] = max(peak[0], inside[0])
+        time.sleep(0.02)                  # a thread switch while a file is open
+        with lock:
+            inside[0] -= 1
+        return real_load(*args, **kwargs)
+
+    monkeypatch.setattr(dist.np, "load", slow_load)
+    with ThreadPoolExecutor(8) as ex:
+        got = list(ex.map(dist.load_trajectories, files))
+    assert peak[0] == 1
+    assert [len(t) for (t,) in got] == [20] * 8
+
+
 def test_worker_tasks_survive_pickling(tmp_path, monkeypatch):
     # a process-based cluster ships every task through cloudpickle (the regressors are closures)
     cloudpickle = pytest.importorskip("cloudpickle")

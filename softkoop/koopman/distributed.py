@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import logging
 import os
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
@@ -44,6 +45,13 @@ __all__ = ["fit", "map_sweep", "save_trajectory", "load_trajectories"]
 log = logging.getLogger(__name__)
 
 _INSTALL = "pip install softkoop[distributed]"
+#: Serializes the reading of ``.npz`` files between the threads of one process (a worker with several
+#: threads, or a ``LocalCluster(processes=False)``): numpy parses each array's header with
+#: ``ast.literal_eval``, and CPython 3.11's AST constructor keeps its recursion depth in state shared by
+#: all threads, so two concurrent parses can fail with ``SystemError: AST constructor recursion depth
+#: mismatch`` (CPython gh-106905; seen once in 8 runs of the test suite under load). Reading is I/O; the
+#: lifting and BLAS work that follow run in parallel.
+_NPZ_LOCK = threading.Lock()
 
 
 def _require_dask() -> Any:
@@ -77,11 +85,12 @@ def load_trajectories(path: str | os.PathLike) -> list[Trajectory]:
         raise FileNotFoundError(f"path: expected an existing trajectory file, received {str(path)!r}")
     suffix = path.suffix.lower()
     if suffix == ".npz":
-        with np.load(path) as f:
+        with _NPZ_LOCK, np.load(path) as f:
             missing = [k for k in ("t", "y", "u") if k not in f.files]
             if missing:
                 raise ValueError(f"{path}: expected arrays t, y, u (and optionally w), missing {missing}")
-            return [Trajectory(f["t"], f["y"], f["u"], f["w"] if "w" in f.files else None)]
+            arrays = (f["t"], f["y"], f["u"], f["w"] if "w" in f.files else None)
+        return [Trajectory(*arrays)]
     if suffix == ".csv":
         with open(path) as fh:
             header = [h.strip() for h in fh.readline().split(",")]
