@@ -9,7 +9,9 @@ Rows per case, every one in a fresh subprocess:
   softkoop   the fit (``LinearKoopman``/``BilinearKoopman(...).fit(trajectories)``): lifting, accumulation,
              solve, model assembly;
   blas       the bare BLAS work over the same chunks: ``dsyrk`` (``G += Phi^T Phi``) and ``Phi^T Y`` per
-             chunk of the same regressor, timed alone (the lifting that makes the chunks is not timed);
+             chunk of the same regressor, timed alone (the lifting that makes the chunks is not timed), in
+             both memory layouts of a chunk (samples as rows; ``Phi^T`` in C order, as the fit writes it),
+             alternating chunk by chunk; the faster layout's time is the baseline;
              the fit's ratio to it is the number issue 15 asks for (target <= 1.3x). The same worker
              also times one lift ``g(x)`` of every state on its own ("lift"): work any fit must add to
              the BLAS passes, and which on 2 cores cannot hide behind a ``dsyrk`` that uses both;
@@ -130,22 +132,29 @@ def worker(case: str, method: str, scale: float, tmp: str) -> dict:
 
         nf = g.n_features * (c["m"] + 1) + c["m"] if c["kind"] == "bilinear" else g.n_features + c["m"]
         chunk = model.chunk_size or chunk_rows(nf)
-        Gm = np.zeros((nf, nf), order="F")
-        R = np.zeros((nf, g.n_features))
-        t_syrk = t_gemm = t_lift = 0.0
+        # both memory layouts of the chunk, alternating chunk by chunk (same load): sample-major (rows are
+        # samples, C order) and feature-major (Phi^T in C order, as the fit writes it); the faster is "bare"
+        Gm = [np.zeros((nf, nf), order="F") for _ in range(2)]
+        R = [np.zeros((nf, g.n_features)) for _ in range(2)]
+        t_syrk, t_gemm, t_lift = [0.0, 0.0], [0.0, 0.0], 0.0
         for s in range(0, len(P), chunk):
             t0 = time.perf_counter()
             g(P.x[s:s + chunk])                # one lift of each state: the least lifting a fit does
             t_lift += time.perf_counter() - t0
             Phi, Y = regressor(P.x[s:s + chunk], P.u[s:s + chunk]), g(P.x_next[s:s + chunk])
-            t0 = time.perf_counter()
-            blas.dsyrk(1.0, Phi.T, beta=1.0, c=Gm, trans=0, overwrite_c=1)
-            t1 = time.perf_counter()
-            R += Phi.T @ Y
-            t2 = time.perf_counter()
-            t_syrk, t_gemm = t_syrk + t1 - t0, t_gemm + t2 - t1
-        out.update(time_s=t_syrk + t_gemm, syrk_s=t_syrk, gemm_s=t_gemm, lift_s=t_lift, peak_mb=rss_mb() - base,
-                   n_lift=nf)
+            Phit, Yt = np.ascontiguousarray(Phi.T), np.ascontiguousarray(Y.T)
+            for i, (a, trans, left, right) in enumerate([(Phi.T, 0, Phi.T, Y), (Phit.T, 1, Phit, Yt.T)]):
+                t0 = time.perf_counter()
+                blas.dsyrk(1.0, a, beta=1.0, c=Gm[i], trans=trans, overwrite_c=1)
+                t1 = time.perf_counter()
+                R[i] += left @ right
+                t2 = time.perf_counter()
+                t_syrk[i] += t1 - t0
+                t_gemm[i] += t2 - t1
+        tot = [t_syrk[i] + t_gemm[i] for i in range(2)]
+        i = int(np.argmin(tot))
+        out.update(time_s=tot[i], syrk_s=t_syrk[i], gemm_s=t_gemm[i], lift_s=t_lift, layout=("sample", "feature")[i],
+                   sample_major_s=tot[0], feature_major_s=tot[1], peak_mb=rss_mb() - base, n_lift=nf)
         return out
     if method == "lstsq":
         P = snapshot_pairs(trajs, c["d"])
@@ -252,7 +261,8 @@ def main() -> None:
             print(f"{r['case']:<5}{r['method']:<11} failed: {r['error']}")
             continue
         ratio = r["time_s"] / blas_t[r["case"]] if r["case"] in blas_t and r["method"] != "blas" else None
-        extra = (f" (dsyrk {r['syrk_s']:.2f} + Phi^T Y {r['gemm_s']:.2f}; one lift of every state alone "
+        extra = (f" ({r['layout']}-major, the faster layout: dsyrk {r['syrk_s']:.2f} + Phi^T Y {r['gemm_s']:.2f}; "
+                 f"sample-major {r['sample_major_s']:.2f}, feature-major {r['feature_major_s']:.2f}; one lift of every state alone "
                  f"{r['lift_s']:.2f} s = {r['lift_s'] / r['time_s']:.2f}x the BLAS time)" if r["method"] == "blas" else "")
         rs = f"{ratio:.2f}x" if ratio else ""
         ag = f"{r['agree']:.1e}" if "agree" in r else ""
