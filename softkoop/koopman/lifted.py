@@ -98,7 +98,7 @@ def accumulate_lifted(pairs: SnapshotPairs, lift: Any, chunk: int, *, products: 
                 np.multiply(G, ut[j], out=Zt[N + m + j * N:N + m + (j + 1) * N])
         ends = np.flatnonzero(np.any(xn[s:e - 1] != x[s + 1:e], axis=1))
         if ends.size > min(64, n // 2):       # mostly not consecutive: every target lifted on its own
-            if ybufs[slot] is None or ybufs[slot].shape[1] < n:
+            if ybufs[slot] is None:
                 ybufs[slot] = np.empty((N, chunk))
             Yt = ybufs[slot][:, :n]
             lift_t(xn[s:e], Yt)

@@ -132,15 +132,19 @@ class GramAccumulator:
         if Phi.shape[1:] != (self.R.shape[0],) or Y.shape[1:] != (self.R.shape[1],):
             raise ValueError(f"Phi/Y: expected (k, {self.R.shape[0]}) and (k, {self.R.shape[1]}) chunks, "
                              f"received {Phi.shape} and {Y.shape}")
-        # symmetric rank-k update (half the flops of a general product), in place, no copy of Phi:
-        # a C-ordered Phi is passed transposed (a Fortran-ordered (N, k) array), an F-ordered one as is
+        self._syrk(Phi)
+        self.R += Phi.T @ Y
+        self._counted(Phi.shape[0], "Phi/Y")
+
+    def _syrk(self, Phi: np.ndarray) -> None:
+        """``G += Phi^T Phi`` for ``Phi (k, n_features)``: a symmetric rank-k update (half the flops of a
+        general product), in place, no copy of a contiguous Phi: a C-ordered Phi is passed transposed (a
+        Fortran-ordered (n_features, k) array), an F-ordered one as is."""
         if Phi.flags.c_contiguous:
             blas.dsyrk(1.0, Phi.T, beta=1.0, c=self._G, trans=0, overwrite_c=1)
         else:
             blas.dsyrk(1.0, np.asfortranarray(Phi), beta=1.0, c=self._G, trans=1, overwrite_c=1)
         self._sym = False
-        self.R += Phi.T @ Y
-        self._counted(Phi.shape[0], "Phi/Y")
 
     def _counted(self, k: int, what: str) -> None:
         """Count ``k`` added rows; a NaN or inf anywhere in them has reached ``G``'s diagonal or ``R``."""
@@ -160,10 +164,7 @@ class GramAccumulator:
         if Phit.ndim != 2 or Phit.shape[0] != nf or cross.shape != (nf, nt):
             raise ValueError(f"Phit/cross: expected ({nf}, k) and ({nf}, {nt}), received {Phit.shape} and "
                              f"{cross.shape}")
-        # Phit.T is the Fortran-ordered (k, n_features) Phi; trans=1 forms Phi^T Phi
-        blas.dsyrk(1.0, Phit.T if Phit.flags.c_contiguous else np.asfortranarray(Phit.T), beta=1.0,
-                   c=self._G, trans=1, overwrite_c=1)
-        self._sym = False
+        self._syrk(Phit.T)                       # a C-ordered Phit is the Fortran-ordered Phi: no copy
         self.R += cross
         self._counted(Phit.shape[1], "Phit/cross")
 
