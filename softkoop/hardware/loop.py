@@ -70,10 +70,10 @@ class _Run:
 
 def _completion(run: _Run) -> tuple[LoopStatus, str]:
     """Status and message of a run that reached its last tick (see :data:`COMPLETION_FAULTS`)."""
-    counted = {n: run.counts[n] for n in ("CMD_INVALID", "CONTROLLER_ERROR", "DEVICE_WATCHDOG", "OVERRUN")
-               if run.counts[n]}
+    faulty = [f.name for f in Fault if f and f in COMPLETION_FAULTS]
+    counted = {n: run.counts[n] for n in faulty + ["OVERRUN"] if run.counts[n]}
     text = ", ".join(f"{n} x{c}" for n, c in counted.items())
-    if any(run.counts[f.name] for f in Fault if f and f in COMPLETION_FAULTS):
+    if any(run.counts[n] for n in faulty):
         message = f"completed with faults: {text}"
         if run.problem:
             message += f" (last invalid answer: {run.problem})"
