@@ -44,6 +44,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ._io import atomic_write
 from ._validation import as_matrix, check_int
 
 __all__ = ["DynamicalModel", "FileHeader", "ModelFileError", "ExtrapolationError", "load_model",
@@ -254,9 +255,11 @@ class DynamicalModel:
                 "n_inputs_": int(self.n_inputs_), "config": config, "fitted": fitted}
         rng = {k: getattr(self, k) for k in ("y_range_", "u_range_") if getattr(self, k, None) is not None}
         path = Path(path)
-        np.savez(path, meta=np.array(json.dumps(meta)), **rng,
-                 **{k: v for k, v in arrays.items() if v is not None})
-        return path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
+        path = path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
+        with atomic_write(path) as fh:        # a kill or a full disk never costs the previous file
+            np.savez(fh, meta=np.array(json.dumps(meta)), **rng,
+                     **{k: v for k, v in arrays.items() if v is not None})
+        return path
 
 
 # -- loading --------------------------------------------------------------------------------------

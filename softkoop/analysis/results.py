@@ -21,6 +21,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
+from .._io import write_text
+
 __all__ = ["ResultRow", "write_results", "read_results", "scorecard_markdown", "results_dir",
            "is_identity", "is_far", "KINDS"]
 
@@ -123,7 +125,7 @@ def write_results(chapter: str, rows: Iterable[ResultRow | dict], directory: str
     d = results_dir(directory)
     d.mkdir(parents=True, exist_ok=True)
     path = d / f"{chapter}.json"
-    path.write_text(json.dumps(out, indent=1) + "\n")
+    write_text(path, json.dumps(out, indent=1) + "\n")
     return path
 
 

@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._io import atomic_path, write_text
 from .._validation import check_int
 from ..data.trajectory import Trajectory
 from .safety import Fault
@@ -112,9 +113,7 @@ class Recorder:
         side = {"format": "softkoop.hardware.recording/1", "softkoop_version": _version(),
                 "created_wall": time.time(), "n_inputs": self.n_inputs, "n_outputs": self.n_outputs,
                 "columns": self.columns, "metadata": metadata or {}}
-        tmp = Path(str(sidecar_path(self.path)) + ".tmp")
-        tmp.write_text(json.dumps(side, indent=1, default=str))
-        os.replace(tmp, sidecar_path(self.path))
+        write_text(sidecar_path(self.path), json.dumps(side, indent=1, default=str))
         self.rows_written = 0
 
     def append(self, row: dict) -> None:
@@ -221,14 +220,15 @@ def export_recording(path, dest=None) -> Path:
         out = _check_db_path(dest)
         if out.exists():
             raise FileExistsError(f"dest: {out} exists")
-        copy = sqlite3.connect(str(out))
-        try:
-            db.backup(copy)
-            copy.execute("PRAGMA journal_mode=DELETE")
-        finally:
-            copy.close()
+        with atomic_path(out) as tmp:               # a kill mid-copy leaves no partial recording at dest
+            copy = sqlite3.connect(str(tmp))
+            try:
+                db.backup(copy)
+                copy.execute("PRAGMA journal_mode=DELETE")
+            finally:
+                copy.close()
         if sidecar_path(src).exists() or src.with_suffix(".json").exists():
-            sidecar_path(out).write_text(json.dumps(read_sidecar(src), indent=1))
+            write_text(sidecar_path(out), json.dumps(read_sidecar(src), indent=1))
         return out
     finally:
         db.close()

@@ -26,6 +26,7 @@ from typing import Sequence
 
 import numpy as np
 
+from .._io import atomic_path
 from ..data.trajectory import Trajectory
 from .config import ConfigError
 from .recording import to_trajectories
@@ -177,6 +178,9 @@ def plot_rollouts(trials, scores, path, Ts: float | None = None) -> Path:
     axes[0, 0].legend(fontsize=7, loc="best")
     fig.tight_layout()
     out = Path(path)
-    fig.savefig(out)
-    plt.close(fig)
+    try:
+        with atomic_path(out) as tmp:
+            fig.savefig(tmp, format=out.suffix[1:].lower() or None)
+    finally:
+        plt.close(fig)
     return out

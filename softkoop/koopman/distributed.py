@@ -36,6 +36,7 @@ from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
+from .._io import atomic_write
 from ..data.snapshots import SnapshotPairs, snapshot_pairs
 from ..data.trajectory import Trajectory
 from .regression import GramAccumulator, accumulate_pairs
@@ -74,7 +75,8 @@ def save_trajectory(path: str | os.PathLike, traj: Trajectory) -> Path:
     arrays = {"t": traj.t, "y": traj.y, "u": traj.u}
     if traj.w is not None:
         arrays["w"] = traj.w
-    np.savez(path, **arrays)
+    with atomic_write(path) as fh:
+        np.savez(fh, **arrays)
     return path
 
 
