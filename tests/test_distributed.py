@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import softkoop as sk
+from softkoop.data.files import TrajectoryFileError
 from softkoop.data.trajectory import Trajectory
 from softkoop.koopman import distributed as dist
 
@@ -152,7 +153,7 @@ def test_csv_and_npz_round_trip(tmp_path):
     np.testing.assert_allclose(csv.y, tr.y, rtol=1e-15)
     np.testing.assert_allclose(csv.w, tr.w, rtol=1e-15)
     np.savetxt(tmp_path / "bad.csv", np.ones((3, 3)), delimiter=",", header="time,a,b", comments="")
-    with pytest.raises(ValueError, match=r"expected a header t, y1..yn, u1..um"):
+    with pytest.raises(TrajectoryFileError, match=r"bad.csv, row 1, column 'time': expected columns named t, y_<i>"):
         dist.load_trajectories(tmp_path / "bad.csv")
 
 
@@ -172,8 +173,48 @@ def test_errors_name_the_argument(tmp_path, monkeypatch):
     dist.save_trajectory(tmp_path / "slow.npz", Trajectory(slow.t * 2, slow.y, slow.u))
     with pytest.raises(ValueError, match="files: expected one sampling period"):
         dist.fit(files + [tmp_path / "slow.npz"], sk.LinearKoopman(), n_batches=3)
-    with pytest.raises(ValueError, match="path: expected a .npz file name"):
+    with pytest.raises(ValueError, match="path: expected a .npz or .csv file name"):
         dist.save_trajectory(tmp_path / "x.txt", slow)
     monkeypatch.setitem(sys.modules, "dask.distributed", None)
     with pytest.raises(ImportError, match=r"pip install softkoop\[distributed\]"):
         dist.map_sweep(object(), abs, [1])
+
+
+def test_a_file_changed_between_the_passes_is_refused_by_name(tmp_path, monkeypatch):
+    """Issue 21 item 9: the ranges come from the first pass and the data from the second; a file
+    rewritten in between (here: its outputs scaled by 10) was fitted silently."""
+    trajs = _trajs(n_traj=3)
+    files = _files(tmp_path, trajs)
+    real_runner = dist._runner
+
+    def runner(client):
+        run = real_runner(client)
+
+        def between(fn, batches, *args):
+            if fn is dist._partial_gram:          # after the summary pass, before the accumulation
+                tr = trajs[1]
+                dist.save_trajectory(files[1], Trajectory(tr.t, 10 * tr.y, tr.u))
+            return run(fn, batches, *args)
+        return between
+
+    monkeypatch.setattr(dist, "_runner", runner)
+    with pytest.raises(TrajectoryFileError, match=r"traj01.npz: the file changed between the two passes"):
+        dist.fit(files, sk.LinearKoopman(sk.Monomials(2), n_delays=1), n_batches=2)
+
+
+def test_reading_errors_name_the_file(tmp_path):
+    files = _files(tmp_path, _trajs(n_traj=2))
+    data = files[1].read_bytes()
+    files[1].write_bytes(data[:len(data) // 2])                     # truncated .npz
+    with pytest.raises(TrajectoryFileError, match=r"traj01.npz: expected a readable .npz archive, received "
+                                                  r"BadZipFile"):
+        dist.fit(files, sk.LinearKoopman(sk.Monomials(2)))
+    bad = tmp_path / "bad.sqlite"
+    bad.write_bytes(b"SQLite format 3\x00" + b"\x07" * 300)       # a corrupt database
+    with pytest.raises(TrajectoryFileError, match=r"bad.sqlite: expected a softkoop hardware recording \(SQLite\), "
+                                                  r"received DatabaseError"):
+        dist.fit([files[0], bad], sk.LinearKoopman(sk.Monomials(2)))
+    csv = tmp_path / "bad.csv"
+    csv.write_text("t,y_0,u_0\n0,1,2\n0.1,x,2\n")
+    with pytest.raises(TrajectoryFileError, match=r"bad.csv, row 3, column 'y_0': expected a number, received 'x'"):
+        dist.fit([files[0], csv], sk.LinearKoopman(sk.Monomials(2)))

@@ -6,6 +6,7 @@
 :mod:`.collect`        run a plant under an input generator and record trajectories
 :mod:`.snapshots`      delay embedding (3.18), snapshot pairs, filters, measurement noise
 :mod:`.filters`        the moving-average processing of Sec. 3.3.2 (``thesis_filter``)
+:mod:`.files`          trajectory files: CSV, SQLite recordings and NPZ (the one reader)
 :mod:`.datasets`       the thesis's public data files: local copy, cache or checksummed download
 :mod:`.references`     reference trajectories (block M, circles, stars, files) and MPC windows
 =====================  ==========================================================================
@@ -15,13 +16,14 @@ trajectories are a list, and ``u[k]`` is held from ``t[k]`` to ``t[k+1]``. The s
 attributes (``softkoop.data.collect.collect``); only names that are unambiguous across them are
 re-exported here.
 """
-from . import collect, datasets, filters, inputs, references, snapshots, trajectory
+from . import collect, datasets, files, filters, inputs, references, snapshots, trajectory
 from .collect import run_trial
+from .files import TrajectoryFileError, read_trajectories
 from .inputs import RampAndHold, Sinusoids
 from .references import Reference
 from .snapshots import SnapshotPairs, snapshot_pairs
 from .trajectory import Trajectory, as_trajectories
 
-__all__ = ["collect", "datasets", "filters", "inputs", "references", "snapshots", "trajectory", "Trajectory",
+__all__ = ["collect", "datasets", "files", "filters", "inputs", "references", "snapshots", "trajectory", "Trajectory",
            "as_trajectories", "RampAndHold", "Sinusoids", "run_trial", "SnapshotPairs", "snapshot_pairs",
-           "Reference"]
+           "Reference", "TrajectoryFileError", "read_trajectories"]

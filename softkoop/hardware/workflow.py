@@ -1,15 +1,9 @@
 """From recordings to a validated model without writing Python: what ``softkoop fit`` and
 ``softkoop evaluate`` do.
 
-Recordings are the loop's SQLite files (:func:`~softkoop.hardware.to_trajectories`: ``u`` is the
-applied input, segments split at faults) or CSV files with a header row::
-
-    t,u_0,u_1,u_2,y_0,y_1[,segment]
-    0.000,1.20,0.00,0.00,0.0312,-0.0040,0
-    0.083,1.31,0.00,0.00,0.0315,-0.0041,0
-
-``t`` in s, ``u_i`` the applied inputs (V), ``y_j`` the outputs (m); rows with the same
-``segment`` (default: the whole file) form one trajectory, in file order.
+Recordings are the loop's SQLite files or CSV/NPZ trajectory files, read by
+:mod:`softkoop.data.files` (the one reader: its docstring gives the CSV naming, ``segment`` column,
+``delimiter``, column mapping and ``time_unit``).
 
 :func:`split` keeps the last ``validation`` fraction of the trajectories (by count; the last part in
 time when there is only one) for validation; :func:`fit_recordings` fits one realization on the
@@ -27,11 +21,11 @@ from typing import Sequence
 import numpy as np
 
 from .._io import atomic_path
+from ..data.files import TrajectoryFileError, read_trajectory_files
 from ..data.trajectory import Trajectory
 from .config import ConfigError
-from .recording import to_trajectories
 
-__all__ = ["REALIZATIONS", "read_csv_recording", "read_recordings", "split", "make_model", "fit_recordings",
+__all__ = ["REALIZATIONS", "read_recordings", "split", "make_model", "fit_recordings",
            "evaluate_model", "plot_rollouts"]
 
 log = logging.getLogger(__name__)
@@ -39,44 +33,15 @@ log = logging.getLogger(__name__)
 REALIZATIONS = ("linear", "bilinear", "nonlinear")
 
 
-def read_csv_recording(path) -> list[Trajectory]:
-    """Trajectories of a CSV recording in the layout of the module docstring."""
-    p = Path(path)
+def read_recordings(paths: Sequence, **read_options) -> list[Trajectory]:
+    """Every trajectory of the given recordings (``.sqlite``, ``.csv``, ``.npz``), in order;
+    ``read_options`` (``delimiter``, ``columns``, ``time_unit``) go to
+    :func:`softkoop.data.files.read_trajectories`. A bad file is a :class:`ConfigError` (exit 64)
+    naming the file, row and column."""
     try:
-        data = np.genfromtxt(p, delimiter=",", names=True, dtype=float)
-    except Exception as exc:
-        raise ConfigError(f"recording: cannot read {str(p)!r} as CSV: {exc}") from exc
-    names = list(data.dtype.names or ())
-    u_cols = sorted((c for c in names if c.startswith("u_")), key=lambda c: int(c[2:]))
-    y_cols = sorted((c for c in names if c.startswith("y_")), key=lambda c: int(c[2:]))
-    if "t" not in names or not u_cols or not y_cols:
-        raise ConfigError(f"recording: expected CSV columns t, u_0.., y_0.. in {str(p)!r}, received {names}")
-    data = np.atleast_1d(data)
-    seg = data["segment"] if "segment" in names else np.zeros(data.size)
-    out = []
-    for s in dict.fromkeys(seg.tolist()):
-        rows = data[seg == s]
-        t = rows["t"] - rows["t"][0]
-        y = np.column_stack([rows[c] for c in y_cols])
-        u = np.column_stack([rows[c] for c in u_cols])
-        if not (np.all(np.isfinite(y)) and np.all(np.isfinite(u)) and np.all(np.isfinite(t))):
-            raise ConfigError(f"recording: {str(p)!r} segment {s:g} has NaN or missing values")
-        out.append(Trajectory(t, y, u, meta={"source": str(p), "segment": s}))
-    return out
-
-
-def read_recordings(paths: Sequence) -> list[Trajectory]:
-    """Every trajectory of the given ``.sqlite`` and ``.csv`` recordings, in order."""
-    out: list[Trajectory] = []
-    for path in paths:
-        p = Path(path)
-        if not p.is_file():
-            raise ConfigError(f"recording: expected a .sqlite or .csv file, received {str(p)!r} (no such file)")
-        trajs = read_csv_recording(p) if p.suffix.lower() == ".csv" else to_trajectories(p)
-        if not trajs:
-            raise ConfigError(f"recording: {str(p)!r} holds no usable segment (all rows faulty or too short)")
-        out += trajs
-    return out
+        return read_trajectory_files(paths, **read_options)
+    except TrajectoryFileError as exc:
+        raise ConfigError(f"recording: {exc}") from exc
 
 
 def split(trajs: list[Trajectory], validation: float = 0.2) -> tuple[list[Trajectory], list[Trajectory]]:
@@ -106,17 +71,18 @@ def make_model(realization: str, degree: int, delays: int, lam: float = 0.0, red
 
 
 def fit_recordings(paths, realization: str, degree: int, delays: int, *, lam: float = 0.0, reduce=None,
-                   validation: float = 0.2):
+                   validation: float = 0.2, read_options: dict | None = None):
     """Fit on the training part of the recordings, score on the validation part.
 
     Returns
     -------
     model, ModelScore, dict
         The fitted model, its :class:`~softkoop.analysis.evaluation.ModelScore` and a summary.
+    ``read_options`` go to :func:`read_recordings`.
     """
     from ..analysis.evaluation import compare_models
 
-    train, val = split(read_recordings(paths), validation)
+    train, val = split(read_recordings(paths, **(read_options or {})), validation)
     est = make_model(realization, degree, delays, lam, reduce)
     (res,) = compare_models({realization: est}, train, val, progress=False)[:1]
     if res.model is None:
@@ -131,19 +97,19 @@ def fit_recordings(paths, realization: str, degree: int, delays: int, *, lam: fl
     return m, res, summary
 
 
-def evaluate_model(model, paths, train_paths=()):
+def evaluate_model(model, paths, train_paths=(), read_options: dict | None = None):
     """Scores (:class:`~softkoop.analysis.evaluation.Score`) of ``model`` on the recordings ``paths``,
     beside an order-4 state-space model and an ARX model fitted on ``train_paths`` (if given), all
-    under the same history and windows."""
+    under the same history and windows. ``read_options`` go to :func:`read_recordings`."""
     from ..analysis.evaluation import score_models
     from ..analysis.metrics import output_range
 
-    trials = read_recordings(paths)
+    trials = read_recordings(paths, **(read_options or {}))
     models = {"model": model}
     if train_paths:
         from ..baselines import ARX, SubspaceModel
 
-        train = read_recordings(train_paths)
+        train = read_recordings(train_paths, **(read_options or {}))
         for name, est in (("state space (order 4)", SubspaceModel(order=4)),
                           (f"ARX ({max(1, model.n_delays)} delays)", ARX(delays=max(1, model.n_delays)))):
             try:

@@ -14,11 +14,11 @@ summation order (about ``cond(G) * 1e-16`` relative). Memory per worker is one G
 chunks of lifted rows, whatever the number of files. The PCA reduction (``reduce=``) needs all
 snapshots at once and is not available here.
 
-File format (:func:`save_trajectory`, :func:`load_trajectories`): one trajectory per ``.npz`` file with
-arrays ``t (T,)`` [s], ``y (T, n)``, ``u (T, m)`` and optionally ``w (T, p)``; a ``.csv`` file with a
-header row ``t, y1..yn, u1..um[, w1..wp]`` (columns named ``t``, ``y*``, ``u*``, ``w*``, in that
-order); or a hardware recording (``.db``/``.sqlite``, read by
-:func:`softkoop.hardware.recording.to_trajectories`, possibly several trajectories per file).
+Files are read by :mod:`softkoop.data.files` (``.npz``, ``.csv`` in its naming, ``.sqlite`` hardware
+recordings, several trajectories per file possible); every reading error is a
+:class:`~softkoop.data.files.TrajectoryFileError` naming the file. The summary pass records each
+file's SHA-256 and the accumulation pass refuses a file whose bytes changed in between (the ranges
+and the data would come from different contents).
 
 When to use it: below about 10^6 pairs or a few hundred lifted functions a single-process fit takes
 seconds to a minute and a cluster only adds its start-up and transfer time; it pays off when the
@@ -29,14 +29,13 @@ from __future__ import annotations
 
 import logging
 import os
-import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
-from .._io import atomic_write
+from ..data.files import TrajectoryFileError, read_hashed, read_trajectories, save_trajectory
 from ..data.snapshots import SnapshotPairs, snapshot_pairs
 from ..data.trajectory import Trajectory
 from .regression import GramAccumulator, accumulate_pairs
@@ -46,13 +45,6 @@ __all__ = ["fit", "map_sweep", "save_trajectory", "load_trajectories"]
 log = logging.getLogger(__name__)
 
 _INSTALL = "pip install softkoop[distributed]"
-#: Serializes the reading of ``.npz`` files between the threads of one process (a worker with several
-#: threads, or a ``LocalCluster(processes=False)``): numpy parses each array's header with
-#: ``ast.literal_eval``, and CPython 3.11's AST constructor keeps its recursion depth in state shared by
-#: all threads, so two concurrent parses can fail with ``SystemError: AST constructor recursion depth
-#: mismatch`` (CPython gh-106905; seen once in 8 runs of the test suite under load). Reading is I/O; the
-#: lifting and BLAS work that follow run in parallel.
-_NPZ_LOCK = threading.Lock()
 
 
 def _require_dask() -> Any:
@@ -65,82 +57,49 @@ def _require_dask() -> Any:
 
 
 # -- files --------------------------------------------------------------------------------------
-def save_trajectory(path: str | os.PathLike, traj: Trajectory) -> Path:
-    """Write ``traj`` to ``path`` (``.npz``: arrays ``t``, ``y``, ``u`` and ``w`` if present)."""
-    path = Path(path)
-    if path.suffix != ".npz":
-        raise ValueError(f"path: expected a .npz file name, received {str(path)!r}")
-    if not isinstance(traj, Trajectory):
-        raise TypeError(f"traj: expected a Trajectory, received {type(traj).__name__}")
-    arrays = {"t": traj.t, "y": traj.y, "u": traj.u}
-    if traj.w is not None:
-        arrays["w"] = traj.w
-    with atomic_write(path) as fh:
-        np.savez(fh, **arrays)
-    return path
-
-
 def load_trajectories(path: str | os.PathLike) -> list[Trajectory]:
-    """The trajectories in one file (``.npz``, ``.csv`` or a ``.db``/``.sqlite`` hardware recording)."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"path: expected an existing trajectory file, received {str(path)!r}")
-    suffix = path.suffix.lower()
-    if suffix == ".npz":
-        with _NPZ_LOCK, np.load(path) as f:
-            missing = [k for k in ("t", "y", "u") if k not in f.files]
-            if missing:
-                raise ValueError(f"{path}: expected arrays t, y, u (and optionally w), missing {missing}")
-            arrays = (f["t"], f["y"], f["u"], f["w"] if "w" in f.files else None)
-        return [Trajectory(*arrays)]
-    if suffix == ".csv":
-        with open(path) as fh:
-            header = [h.strip() for h in fh.readline().split(",")]
-        data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-        cols = {c: [i for i, h in enumerate(header) if h[:1] == c and (c != "t" or h == "t")] for c in "tyuw"}
-        if len(cols["t"]) != 1 or not cols["y"] or not cols["u"] or data.shape[1] != len(header):
-            raise ValueError(f"{path}: expected a header t, y1..yn, u1..um[, w1..wp] matching the columns, "
-                             f"received {header}")
-        return [Trajectory(data[:, cols["t"][0]], data[:, cols["y"]], data[:, cols["u"]],
-                           data[:, cols["w"]] if cols["w"] else None)]
-    if suffix in (".db", ".sqlite", ".sqlite3"):
-        from ..hardware.recording import to_trajectories
-
-        return to_trajectories(path)
-    raise ValueError(f"path: expected a .npz, .csv, .db or .sqlite file, received {str(path)!r}")
+    """The trajectories in one file (:func:`softkoop.data.files.read_trajectories`)."""
+    return read_trajectories(path)
 
 
-def _file_pairs(files: Sequence[str], n_delays: int) -> SnapshotPairs | None:
-    trajs = [t for f in files for t in load_trajectories(f) if len(t) >= n_delays + 2]
-    return snapshot_pairs(trajs, n_delays) if trajs else None
+def _file_pairs(file: str, n_delays: int, digest: str | None = None) -> tuple[SnapshotPairs | None, str]:
+    """Snapshot pairs of one file and the SHA-256 of the bytes read; with ``digest`` (from the first
+    pass) a file whose bytes changed since is refused."""
+    trajs, got = read_hashed(file)
+    if digest is not None and got != digest:
+        raise TrajectoryFileError(file, f"the file changed between the two passes of the distributed fit "
+                                        f"(SHA-256 {digest[:12]}... then {got[:12]}...); nothing was fitted, "
+                                        "fit again once the files stay put")
+    trajs = [t for t in trajs if len(t) >= n_delays + 2]
+    return (snapshot_pairs(trajs, n_delays) if trajs else None), got
 
 
 # -- worker tasks -------------------------------------------------------------------------------
 def _summary(files: Sequence[str], model: Any) -> list[dict]:
     """What fit_pairs reads from the data besides the regression, per file of one batch (one file in
-    memory at a time)."""
-    return [s for s in (_file_summary(f, model) for f in files) if s is not None]
+    memory at a time); a file without pairs gives ``{"file", "digest"}`` only."""
+    return [_file_summary(f, model) for f in files]
 
 
-def _file_summary(file: str, model: Any) -> dict | None:
-    P = _file_pairs([file], model.n_delays)
+def _file_summary(file: str, model: Any) -> dict:
+    P, digest = _file_pairs(file, model.n_delays)
     if P is None:
-        return None
+        return {"file": file, "digest": digest}
     V = model._lift_data(P)
     extreme = np.unique(np.abs(V).argmax(axis=0))
 
     def ext(a: np.ndarray | None) -> tuple | None:
         return None if a is None else (a.min(axis=0), a.max(axis=0), a[extreme])
 
-    return {"K": len(P), "Ts": P.Ts, "n_outputs": P.n_outputs, "n_delays": P.n_delays,
+    return {"file": file, "digest": digest, "K": len(P), "Ts": P.Ts, "n_outputs": P.n_outputs, "n_delays": P.n_delays,
             "x": ext(P.x), "u": ext(P.u), "w": ext(P.w), "last_next": P.x_next[-1].copy()}
 
 
-def _partial_gram(files: Sequence[str], n_delays: int, regressor: Callable, target: Callable, n_feat: int,
-                  n_targ: int, chunk: int) -> GramAccumulator:
+def _partial_gram(files: Sequence[tuple[str, str]], n_delays: int, regressor: Callable, target: Callable,
+                  n_feat: int, n_targ: int, chunk: int) -> GramAccumulator:
     acc = GramAccumulator(n_feat, n_targ)
-    for f in files:                            # one file in memory at a time
-        P = _file_pairs([f], n_delays)
+    for f, digest in files:                    # one file in memory at a time
+        P, _ = _file_pairs(f, n_delays, digest)
         if P is not None:
             acc.merge(accumulate_pairs(P, regressor, target, n_feat, n_targ, chunk))
     return acc
@@ -260,11 +219,12 @@ def fit(files: Iterable[str | os.PathLike], model: Any, client: Any = None, *, n
     n_batches = min(check_int("n_batches", n_batches, 1), len(paths))
     batches = tuple(tuple(b) for b in np.array_split(np.array(paths, dtype=object), n_batches) if len(b))
     found = run(_summary, batches, model)
-    summaries = [s for part in found for s in part]
+    summaries = [s for part in found for s in part if "K" in s]
     if not summaries:
         raise ValueError(f"files: expected trajectories of at least n_delays + 2 = {model.n_delays + 2} samples, "
                          "received none")
-    keep = tuple(b for b, part in zip(batches, found) if part)
+    # the second pass reads every file again and refuses one whose bytes changed since the first
+    keep = tuple(tuple((s["file"], s["digest"]) for s in part) for part in found)
     log.info("distributed.fit: %d pairs in %d files, %d batches", sum(s["K"] for s in summaries), len(paths),
              len(keep))
     return model.fit_pairs(_proxy(summaries, keep, run))
