@@ -27,7 +27,10 @@ Provided by the subclass
 
 Given by the base
     :meth:`predict_trajectory` (the only implementation in the package), :meth:`divergence_step`,
-    :meth:`save` and :func:`load_model` (``.npz`` + JSON; never pickle), input-range checks.
+    :meth:`save` and :func:`load_model` (``.npz`` + JSON; never pickle), input-range checks. Saving is
+    atomic (:mod:`softkoop._io`); the header names the class's module and the arrays' SHA-256; loading
+    bounds the file before it reads an array (:mod:`softkoop._modelfile`) and imports only the
+    model's own module of :data:`~softkoop._modelfile.MODEL_MODULES` (no registry filled by imports).
 
 Learned attributes common to all models: ``Ts_``, ``n_outputs_``, ``n_inputs_``, ``y_range_`` and
 ``u_range_`` (``(2, n)`` / ``(2, m)``: min and max over the training data).
@@ -37,29 +40,27 @@ from __future__ import annotations
 import json
 import logging
 import math
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from ._io import atomic_write
+from ._modelfile import MAX_MODEL_BYTES, MODEL_MODULES, ModelArchive, ModelFileError, arrays_digest, resolve_class
 from ._validation import as_matrix, check_int
 
 __all__ = ["DynamicalModel", "FileHeader", "ModelFileError", "ExtrapolationError", "load_model",
-           "file_array", "FILE_FORMAT", "FILE_VERSION"]
+           "file_array", "arrays_digest", "FILE_FORMAT", "FILE_VERSION", "MAX_MODEL_BYTES", "MAX_RANGE"]
 
 log = logging.getLogger(__name__)
 
 FILE_FORMAT = "softkoop-model"
-FILE_VERSION = 2
-_REGISTRY: dict[str, type] = {}
-
-
-class ModelFileError(ValueError):
-    """A model file that cannot be trusted: unreadable, bad JSON, a missing key, a non-finite or
-    wrongly shaped array, ``Ts <= 0``, ``n_delays < 0``, an unknown class or a lift over the size limit."""
+#: 3: the header names the class's module and holds the arrays' SHA-256; version 2 files still load.
+FILE_VERSION = 3
+_READABLE_VERSIONS = (2, 3)
+#: Largest magnitude of a saved training range (SI units); beyond it the extrapolation guard means nothing.
+MAX_RANGE = 1e12
 
 
 class ExtrapolationError(ValueError):
@@ -118,10 +119,6 @@ class DynamicalModel:
 
     n_delays: int = 0
     divergence_factor: float | None = 10.0
-
-    def __init_subclass__(cls, **kw: Any) -> None:
-        super().__init_subclass__(**kw)
-        _REGISTRY[cls.__name__] = cls
 
     # -- fitted state ---------------------------------------------------------------------------
     def _check_fitted(self) -> None:
@@ -250,36 +247,44 @@ class DynamicalModel:
         """
         self._check_fitted()
         config, fitted, arrays = self._file_state()
-        meta = {"format": FILE_FORMAT, "version": FILE_VERSION, "class": type(self).__name__,
+        cls = type(self)
+        if cls.__module__ not in MODEL_MODULES:
+            raise TypeError(f"{cls.__name__}: only the model classes of {list(MODEL_MODULES)} can be saved "
+                            f"(load_model imports nothing else), received a class of {cls.__module__}")
+        arrays = {k: v for k, v in arrays.items() if v is not None}
+        arrays.update({k: getattr(self, k) for k in ("y_range_", "u_range_") if getattr(self, k, None) is not None})
+        meta = {"format": FILE_FORMAT, "version": FILE_VERSION, "module": cls.__module__, "class": cls.__name__,
                 "Ts_": float(self.Ts_), "n_delays": int(self.n_delays), "n_outputs_": int(self.n_outputs_),
-                "n_inputs_": int(self.n_inputs_), "config": config, "fitted": fitted}
-        rng = {k: getattr(self, k) for k in ("y_range_", "u_range_") if getattr(self, k, None) is not None}
+                "n_inputs_": int(self.n_inputs_), "config": config, "fitted": fitted,
+                "arrays_sha256": arrays_digest(arrays)}
         path = Path(path)
         path = path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
         with atomic_write(path) as fh:        # a kill or a full disk never costs the previous file
-            np.savez(fh, meta=np.array(json.dumps(meta)), **rng,
-                     **{k: v for k, v in arrays.items() if v is not None})
+            np.savez(fh, meta=np.array(json.dumps(meta)), **arrays)
         return path
 
 
 # -- loading --------------------------------------------------------------------------------------
-def file_array(arrays: dict, key: str, shape: Sequence[int | None], *, dtype: str = "float",
+def file_array(arrays: Mapping, key: str, shape: Sequence[int | None], *, dtype: str = "float",
                optional: bool = False) -> np.ndarray | None:
     """``arrays[key]`` checked for a model file: real float (or bool) dtype, the given shape
-    (``None`` entries free), finite. Raises :class:`ModelFileError` naming the key otherwise."""
+    (``None`` entries free), finite. Raises :class:`ModelFileError` naming the key otherwise. With a
+    :class:`~softkoop._modelfile.ModelArchive` the dtype and shape are checked on the member's header,
+    before the array is read."""
     if key not in arrays:
         if optional:
             return None
         raise ModelFileError(f"{key}: expected this array in the model file, received a file without it")
-    a = arrays[key]
+    declared = arrays.declared(key) if isinstance(arrays, ModelArchive) else None
+    got_dtype, got_shape = declared or (np.asarray(arrays[key]).dtype, np.shape(arrays[key]))
     kind = "b" if dtype == "bool" else "fiu"
-    if a.dtype.kind not in kind:
-        raise ModelFileError(f"{key}: expected a {dtype} array, received dtype {a.dtype}")
+    if got_dtype.kind not in kind:
+        raise ModelFileError(f"{key}: expected a {dtype} array, received dtype {got_dtype}")
     shape = tuple(shape)
-    if a.ndim != len(shape) or any(s is not None and s != t for s, t in zip(shape, a.shape)):
+    if len(got_shape) != len(shape) or any(s is not None and s != t for s, t in zip(shape, got_shape)):
         want = "(" + ", ".join("?" if s is None else str(s) for s in shape) + ")"
-        raise ModelFileError(f"{key}: expected shape {want}, received {a.shape}")
-    a = np.ascontiguousarray(a)
+        raise ModelFileError(f"{key}: expected shape {want}, received {tuple(got_shape)}")
+    a = np.ascontiguousarray(arrays[key])
     if dtype != "bool":
         a = a.astype(float)
         if not np.all(np.isfinite(a)):
@@ -299,39 +304,79 @@ def _meta_number(meta: dict, key: str, kind: type, minimum: float, strict: bool)
     return kind(v)
 
 
-def load_model(path: str | Path) -> DynamicalModel:
+def _training_range(arrays: Mapping, key: str, width: int) -> np.ndarray | None:
+    """A saved ``(2, width)`` min/max table: finite, at most :data:`MAX_RANGE` in magnitude, min <= max."""
+    rng = file_array(arrays, key, (2, width), optional=True)
+    if rng is None:
+        return None
+    if np.abs(rng).max(initial=0.0) > MAX_RANGE:
+        raise ModelFileError(f"{key}: expected finite values of magnitude at most {MAX_RANGE:g}, received "
+                             f"{np.abs(rng).max():.4g} (an edited range switches the extrapolation guard off)")
+    bad = np.flatnonzero(rng[0] > rng[1])
+    if bad.size:
+        j = int(bad[0])
+        raise ModelFileError(f"{key}: expected min <= max in every column, received min {rng[0, j]:g} > "
+                             f"max {rng[1, j]:g} in column {j}")
+    return rng
+
+
+def _read_header(archive: ModelArchive) -> dict:
+    if "meta" not in archive:
+        raise ModelFileError("meta: expected a JSON header string in the model file, received none")
+    try:
+        meta = json.loads(str(archive["meta"]))
+    except json.JSONDecodeError as exc:
+        raise ModelFileError(f"meta: expected valid JSON, received an error at character {exc.pos}: {exc.msg}") from exc
+    except RecursionError as exc:
+        raise ModelFileError("meta: expected a JSON header, received one nested too deeply") from exc
+    if not isinstance(meta, dict):
+        raise ModelFileError(f"meta: expected a JSON object, received {type(meta).__name__}")
+    if meta.get("format") != FILE_FORMAT or meta.get("version") not in _READABLE_VERSIONS:
+        raise ModelFileError(f"meta: expected format {FILE_FORMAT!r} version {FILE_VERSION} (or 2), received "
+                             f"format {meta.get('format')!r} version {meta.get('version')!r}")
+    for key in ("class", "config", "fitted") + (("module", "arrays_sha256") if meta["version"] >= 3 else ()):
+        if key not in meta:
+            raise ModelFileError(f"meta: expected the key {key!r}, received keys {sorted(meta)}")
+    return meta
+
+
+def load_model(path: str | Path, *, max_bytes: int = MAX_MODEL_BYTES) -> DynamicalModel:
     """Load a model written by :meth:`DynamicalModel.save`, validating everything first.
+
+    Parameters
+    ----------
+    path : str or path
+        A regular file (a FIFO, folder or device is refused without blocking).
+    max_bytes : int
+        Most bytes the file's arrays may declare in total (default :data:`MAX_MODEL_BYTES`, 1 GiB);
+        checked on the archive's headers before any array is read.
 
     Raises
     ------
     ModelFileError
-        Unreadable file or JSON, a missing key, an unknown class, ``Ts_ <= 0``, ``n_delays < 0``, a
-        non-finite or inconsistently shaped array, or a lift larger than the size limit (checked
-        before it is built). Nothing is unpickled.
+        The only exception: not a regular file; an unreadable, truncated or oversized archive; a
+        symlinked, extra or inconsistent member; bad JSON, a missing key, a module outside
+        :data:`~softkoop._modelfile.MODEL_MODULES` or an unknown class; ``Ts_ <= 0``,
+        ``n_delays < 0``; a non-finite or inconsistently shaped array; a lift larger than the size
+        limit (checked before it is built); arrays whose SHA-256 differs from the header's; a
+        training range that is not finite, larger than :data:`MAX_RANGE` or inverted. Nothing is
+        unpickled, and only the model's own ``softkoop`` module is imported.
     """
+    max_bytes = check_int("max_bytes", max_bytes, 1)
     try:
-        with np.load(path, allow_pickle=False) as f:
-            arrays = {k: f[k] for k in f.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise ModelFileError(f"path: expected a readable softkoop model .npz, received {str(path)!r} ({exc})") from exc
-    raw = arrays.pop("meta", None)
-    if raw is None or raw.dtype.kind != "U" or raw.ndim != 0:
-        raise ModelFileError("meta: expected a JSON header string in the model file, received none")
-    try:
-        meta = json.loads(str(raw))
-    except json.JSONDecodeError as exc:
-        raise ModelFileError(f"meta: expected valid JSON, received an error at character {exc.pos}: {exc.msg}") from exc
-    if not isinstance(meta, dict):
-        raise ModelFileError(f"meta: expected a JSON object, received {type(meta).__name__}")
-    if meta.get("format") != FILE_FORMAT or meta.get("version") != FILE_VERSION:
-        raise ModelFileError(f"meta: expected format {FILE_FORMAT!r} version {FILE_VERSION}, received "
-                             f"format {meta.get('format')!r} version {meta.get('version')!r}")
-    for key in ("class", "config", "fitted"):
-        if key not in meta:
-            raise ModelFileError(f"meta: expected the key {key!r}, received keys {sorted(meta)}")
-    cls = _REGISTRY.get(meta["class"]) if isinstance(meta["class"], str) else None
-    if cls is None or not hasattr(cls, "_from_file"):
-        raise ModelFileError(f"class: expected a saved softkoop model class, received {meta['class']!r}")
+        with ModelArchive(path) as archive:
+            return _load(archive, max_bytes)
+    except ModelFileError:
+        raise
+    except (KeyError, TypeError, ValueError, IndexError, OverflowError, RecursionError, MemoryError) as exc:
+        raise ModelFileError(f"path: inconsistent model file {str(path)!r} ({type(exc).__name__}: {exc})") from exc
+
+
+def _load(archive: ModelArchive, max_bytes: int) -> DynamicalModel:
+    meta = _read_header(archive)
+    cls = resolve_class(meta.get("module"), meta["class"], DynamicalModel)
+    allowed = ("meta", "y_range_", "u_range_") + tuple(getattr(cls, "_array_attrs", ()))
+    archive.check_members(allowed, cls.__name__, max_bytes)
     if not isinstance(meta["config"], dict) or not isinstance(meta["fitted"], dict):
         raise ModelFileError("config/fitted: expected JSON objects in the header")
     Ts = _meta_number(meta, "Ts_", float, 0.0, True)
@@ -340,7 +385,7 @@ def load_model(path: str | Path) -> DynamicalModel:
     m = _meta_number(meta, "n_inputs_", int, 0, False)
     header = FileHeader(meta["class"], Ts, d, n, m, meta["config"], meta["fitted"])
     try:
-        model = cls._from_file(header, arrays)
+        model = cls._from_file(header, archive)
     except ModelFileError:
         raise
     except (KeyError, TypeError, ValueError, IndexError) as exc:
@@ -348,7 +393,10 @@ def load_model(path: str | Path) -> DynamicalModel:
     if int(model.n_delays) != d:
         raise ModelFileError(f"n_delays: expected the model's history length {int(model.n_delays)} to equal "
                              f"the header's, received n_delays={d}")
+    if meta["version"] >= 3 and arrays_digest(archive) != meta["arrays_sha256"]:
+        raise ModelFileError("arrays_sha256: expected the checksum saved in the header, received arrays with "
+                             "another checksum (edited or corrupted)")
     model.Ts_, model.n_outputs_, model.n_inputs_ = Ts, n, m
-    model.y_range_ = file_array(arrays, "y_range_", (2, n), optional=True)
-    model.u_range_ = file_array(arrays, "u_range_", (2, m), optional=True)
+    model.y_range_ = _training_range(archive, "y_range_", n)
+    model.u_range_ = _training_range(archive, "u_range_", m)
     return model

@@ -1,0 +1,217 @@
+"""The model file on disk, read without trusting it (used by :func:`softkoop._model.load_model`).
+
+A model file is a zip archive (``.npz``) of ``.npy`` members: ``meta`` (a JSON header string) and
+plain float/int/bool arrays. Before a single array is allocated, :class:`ModelArchive` checks
+
+- the path is a regular file (a FIFO or a device is refused at once, never opened for a blocking read);
+- the archive: at most :data:`MAX_MEMBERS` members, each a regular member (no symbolic link, folder
+  or encryption) named ``<identifier>.npy``, stored or deflated, no name twice;
+- every member's ``.npy`` header: a plain numeric, bool (or, for ``meta``, string) dtype, never an
+  object dtype (which would need pickle), and a declared shape whose byte count equals the bytes
+  the member holds (a header asking for 298 GiB in a member of a few bytes is refused);
+- the total declared bytes against ``max_bytes`` (:data:`MAX_MODEL_BYTES`, 1 GiB by default).
+
+The class is found without import side effects: the header names its module (``"module"``) and
+class, and only the modules of :data:`MODEL_MODULES` are imported. :func:`arrays_digest` is the
+SHA-256 of the arrays that the header stores (``"arrays_sha256"``) to catch edits and corruption.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib
+import io
+import os
+import re
+import stat
+import zipfile
+import zlib
+from typing import Any, Iterator, Mapping
+
+import numpy as np
+
+__all__ = ["ModelFileError", "ModelArchive", "arrays_digest", "resolve_class", "MODEL_MODULES", "MAX_MODEL_BYTES",
+           "MAX_MEMBERS"]
+
+#: Modules whose public classes may be named by a model file (imported on demand by ``load_model``).
+MODEL_MODULES = ("softkoop.koopman.lifted", "softkoop.koopman.nonlinear", "softkoop.loads.models")
+#: Default limit of the arrays in one model file (the thesis's largest basis, 1,008 functions, needs 8 MB).
+MAX_MODEL_BYTES = 1 << 30
+#: Most members a model file may have (the largest class has 7).
+MAX_MEMBERS = 64
+_MAX_META_BYTES = 16 << 20
+_MAX_NDIM = 8
+_NAME = re.compile(r"^([A-Za-z_][A-Za-z0-9_]{0,63})\.npy$")
+_READ_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, NotImplementedError, RuntimeError,
+                OverflowError, MemoryError)
+
+
+class ModelFileError(ValueError):
+    """A model file that cannot be trusted: not a regular file, unreadable, an archive member that is
+    a link, too large or inconsistent with its header, bad JSON, a missing key, a non-finite or
+    wrongly shaped array, ``Ts <= 0``, ``n_delays < 0``, an unknown class, a failed checksum, a bad
+    training range or a lift over the size limit."""
+
+
+def _open_regular(path: Any) -> io.BufferedReader:
+    """Open ``path`` for reading without blocking, and only if it is a regular file."""
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+    except (OSError, TypeError, ValueError) as exc:
+        raise ModelFileError(f"path: expected a readable softkoop model .npz, received {str(path)!r} "
+                             f"({getattr(exc, 'strerror', None) or exc})") from exc
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        kind = "a folder" if stat.S_ISDIR(mode) else "a FIFO" if stat.S_ISFIFO(mode) else "a device or socket"
+        raise ModelFileError(f"path: expected a regular file (a softkoop model .npz), received {kind}: {str(path)!r}")
+    return os.fdopen(fd, "rb")
+
+
+class ModelArchive(Mapping):
+    """The members of a model file, checked up front (see the module docstring), read on demand.
+
+    ``archive[key]`` reads one array (``allow_pickle=False``); :meth:`declared` gives its dtype and
+    shape from the header without reading it. Use as a context manager.
+    """
+
+    def __init__(self, path: Any):
+        self.path = str(path)
+        self._fh = _open_regular(path)
+        try:
+            self._zip = zipfile.ZipFile(self._fh)
+            self._infos, self._headers = {}, {}
+            infos = self._zip.infolist()
+            if len(infos) > MAX_MEMBERS:
+                raise ModelFileError(f"path: expected at most {MAX_MEMBERS} members in a model file, received {len(infos)}")
+            for info in infos:
+                self._check_member(info)
+        except ModelFileError:
+            self.close()
+            raise
+        except _READ_ERRORS as exc:
+            self.close()
+            raise ModelFileError(f"path: expected a readable softkoop model .npz, received {self.path!r} "
+                                 f"({type(exc).__name__}: {exc})") from exc
+        self._cache: dict[str, np.ndarray] = {}
+
+    def _check_member(self, info: zipfile.ZipInfo) -> None:
+        name = info.filename
+        if stat.S_ISLNK(info.external_attr >> 16):
+            raise ModelFileError(f"{name}: expected regular zip members, received a symbolic link")
+        m = _NAME.match(name)
+        if m is None or info.is_dir():
+            raise ModelFileError(f"{name[:80]!r}: expected members named <identifier>.npy, received this member name")
+        key = m.group(1)
+        if key in self._infos:
+            raise ModelFileError(f"{name}: expected each member once, received it twice")
+        if info.flag_bits & 0x1:
+            raise ModelFileError(f"{name}: expected an unencrypted member, received an encrypted one")
+        if info.compress_type not in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
+            raise ModelFileError(f"{name}: expected a stored or deflated member, received compression "
+                                 f"type {info.compress_type}")
+        with self._zip.open(info) as fp:
+            version = np.lib.format.read_magic(fp)
+            if version == (1, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_1_0(fp)
+            elif version == (2, 0):
+                shape, fortran, dtype = np.lib.format.read_array_header_2_0(fp)
+            else:
+                raise ModelFileError(f"{name}: expected an .npy header of version 1.0 or 2.0, received {version}")
+            offset = fp.tell()
+        allowed = "U" if key == "meta" else "fiub"
+        if dtype.hasobject or dtype.kind not in allowed or dtype.fields is not None or dtype.subdtype is not None:
+            raise ModelFileError(f"{key}: expected a plain {'string' if key == 'meta' else 'numeric or bool'} array, "
+                                 f"received dtype {dtype} (nothing is unpickled)")
+        if len(shape) > _MAX_NDIM or any(not isinstance(s, int) or s < 0 for s in shape):
+            raise ModelFileError(f"{key}: expected a shape of at most {_MAX_NDIM} non-negative sizes, received {shape}")
+        nbytes = int(np.prod(shape, dtype=object)) * dtype.itemsize
+        if nbytes != info.file_size - offset:
+            raise ModelFileError(f"{key}: expected an .npy member whose data matches its header, received shape "
+                                 f"{shape} {dtype} ({nbytes:,} bytes) in a member holding {info.file_size - offset:,}")
+        if key == "meta" and (shape != () or nbytes > _MAX_META_BYTES):
+            raise ModelFileError(f"meta: expected a JSON header string of at most {_MAX_META_BYTES:,} bytes, received "
+                                 f"shape {shape}, {nbytes:,} bytes")
+        self._infos[key], self._headers[key] = info, (dtype, shape, nbytes)
+
+    # -- Mapping ----------------------------------------------------------------------------------
+    def __getitem__(self, key: str) -> np.ndarray:
+        if key not in self._infos:
+            raise KeyError(key)
+        if key not in self._cache:
+            try:
+                with self._zip.open(self._infos[key]) as fp:
+                    a = np.lib.format.read_array(fp, allow_pickle=False)
+            except _READ_ERRORS as exc:
+                raise ModelFileError(f"{key}: expected a readable array, received {type(exc).__name__}: {exc} "
+                                     "(a truncated or corrupted file?)") from exc
+            self._cache[key] = a
+        return self._cache[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._infos)
+
+    def __len__(self) -> int:
+        return len(self._infos)
+
+    def declared(self, key: str) -> tuple[np.dtype, tuple]:
+        """``(dtype, shape)`` of a member from its ``.npy`` header (nothing is allocated)."""
+        dtype, shape, _ = self._headers[key]
+        return dtype, shape
+
+    def check_members(self, allowed: tuple[str, ...], class_name: str, max_bytes: int) -> None:
+        """Refuse members outside ``allowed`` and declared arrays beyond ``max_bytes`` in total."""
+        for key in self._infos:
+            if key not in allowed:
+                raise ModelFileError(f"{key}: expected only the members of a {class_name} file ({', '.join(allowed)}), "
+                                     "received an extra member")
+        sizes = {k: h[2] for k, h in self._headers.items() if k != "meta"}
+        total = sum(sizes.values())
+        if total > max_bytes:
+            big = max(sizes, key=sizes.get)
+            dtype, shape, _ = self._headers[big]
+            raise ModelFileError(f"arrays: expected at most max_bytes={max_bytes:,} bytes of arrays in a model file, "
+                                 f"received {total:,} (the largest, {big}, has shape {shape} {dtype}); pass "
+                                 "load_model(path, max_bytes=...) to load a larger model you trust")
+
+    def close(self) -> None:
+        if getattr(self, "_zip", None) is not None:
+            self._zip.close()
+        self._fh.close()
+
+    def __enter__(self) -> "ModelArchive":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+def arrays_digest(arrays: Mapping[str, Any]) -> str:
+    """SHA-256 (hex) of the arrays of a model file (every key but ``meta``, sorted): name, dtype,
+    shape and the bytes in C order."""
+    h = hashlib.sha256()
+    for key in sorted(k for k in arrays if k != "meta"):
+        a = np.ascontiguousarray(arrays[key])
+        h.update(f"{key}|{a.dtype.str}|{a.shape}|".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def resolve_class(module: Any, name: Any, base: type) -> type:
+    """The model class ``name`` of ``module`` (one of :data:`MODEL_MODULES`; ``module=None``, as in
+    files written before the header named it, searches them in order). Only those modules are
+    imported; the class must be a public subclass of ``base`` defined there that can be loaded."""
+    if not isinstance(name, str) or not name.isidentifier() or name.startswith("_"):
+        raise ModelFileError(f"class: expected a saved softkoop model class, received {name!r}")
+    if module is not None and module not in MODEL_MODULES:
+        raise ModelFileError(f"module: expected one of {list(MODEL_MODULES)}, received {module!r}")
+    for mod_name in (module,) if module is not None else MODEL_MODULES:
+        try:
+            mod = importlib.import_module(mod_name)
+        except ImportError as exc:
+            raise ModelFileError(f"module: cannot import {mod_name} for the class {name} ({exc})") from exc
+        cls = mod.__dict__.get(name)
+        if (isinstance(cls, type) and issubclass(cls, base) and cls.__module__ == mod_name
+                and cls._from_file.__func__ is not base._from_file.__func__):
+            return cls
+    where = module or ", ".join(MODEL_MODULES)
+    raise ModelFileError(f"class: expected a saved softkoop model class, received {name!r} (not a model class of {where})")
