@@ -47,7 +47,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from ._io import atomic_write
-from ._modelfile import MAX_MODEL_BYTES, MODEL_MODULES, ModelArchive, ModelFileError, arrays_digest, resolve_class
+from ._modelfile import (FILE_FORMAT, FILE_VERSION, MAX_MODEL_BYTES, MODEL_MODULES, ModelArchive, ModelFileError,
+                         arrays_digest, read_header, resolve_class)
 from ._validation import as_matrix, check_int
 
 __all__ = ["DynamicalModel", "FileHeader", "ModelFileError", "ExtrapolationError", "load_model",
@@ -55,10 +56,6 @@ __all__ = ["DynamicalModel", "FileHeader", "ModelFileError", "ExtrapolationError
 
 log = logging.getLogger(__name__)
 
-FILE_FORMAT = "softkoop-model"
-#: 3: the header names the class's module and holds the arrays' SHA-256; version 2 files still load.
-FILE_VERSION = 3
-_READABLE_VERSIONS = (2, 3)
 #: Largest magnitude of a saved training range (SI units); beyond it the extrapolation guard means nothing.
 MAX_RANGE = 1e12
 
@@ -320,26 +317,6 @@ def _training_range(arrays: Mapping, key: str, width: int) -> np.ndarray | None:
     return rng
 
 
-def _read_header(archive: ModelArchive) -> dict:
-    if "meta" not in archive:
-        raise ModelFileError("meta: expected a JSON header string in the model file, received none")
-    try:
-        meta = json.loads(str(archive["meta"]))
-    except json.JSONDecodeError as exc:
-        raise ModelFileError(f"meta: expected valid JSON, received an error at character {exc.pos}: {exc.msg}") from exc
-    except RecursionError as exc:
-        raise ModelFileError("meta: expected a JSON header, received one nested too deeply") from exc
-    if not isinstance(meta, dict):
-        raise ModelFileError(f"meta: expected a JSON object, received {type(meta).__name__}")
-    if meta.get("format") != FILE_FORMAT or meta.get("version") not in _READABLE_VERSIONS:
-        raise ModelFileError(f"meta: expected format {FILE_FORMAT!r} version {FILE_VERSION} (or 2), received "
-                             f"format {meta.get('format')!r} version {meta.get('version')!r}")
-    for key in ("class", "config", "fitted") + (("module", "arrays_sha256") if meta["version"] >= 3 else ()):
-        if key not in meta:
-            raise ModelFileError(f"meta: expected the key {key!r}, received keys {sorted(meta)}")
-    return meta
-
-
 def load_model(path: str | Path, *, max_bytes: int = MAX_MODEL_BYTES) -> DynamicalModel:
     """Load a model written by :meth:`DynamicalModel.save`, validating everything first.
 
@@ -368,12 +345,12 @@ def load_model(path: str | Path, *, max_bytes: int = MAX_MODEL_BYTES) -> Dynamic
             return _load(archive, max_bytes)
     except ModelFileError:
         raise
-    except (KeyError, TypeError, ValueError, IndexError, OverflowError, RecursionError, MemoryError) as exc:
+    except Exception as exc:     # the contract: a file that cannot be loaded is a ModelFileError, cause chained
         raise ModelFileError(f"path: inconsistent model file {str(path)!r} ({type(exc).__name__}: {exc})") from exc
 
 
 def _load(archive: ModelArchive, max_bytes: int) -> DynamicalModel:
-    meta = _read_header(archive)
+    meta = read_header(archive)
     cls = resolve_class(meta.get("module"), meta["class"], DynamicalModel)
     allowed = ("meta", "y_range_", "u_range_") + tuple(getattr(cls, "_array_attrs", ()))
     archive.check_members(allowed, cls.__name__, max_bytes)

@@ -20,18 +20,22 @@ from __future__ import annotations
 import hashlib
 import importlib
 import io
+import json
 import os
 import re
 import stat
 import zipfile
-import zlib
 from typing import Any, Iterator, Mapping
 
 import numpy as np
 
 __all__ = ["ModelFileError", "ModelArchive", "arrays_digest", "resolve_class", "MODEL_MODULES", "MAX_MODEL_BYTES",
-           "MAX_MEMBERS"]
+           "MAX_MEMBERS", "read_header", "FILE_FORMAT", "FILE_VERSION"]
 
+FILE_FORMAT = "softkoop-model"
+#: 3: the header names the class's module and holds the arrays' SHA-256; version 2 files still load.
+FILE_VERSION = 3
+_READABLE_VERSIONS = (2, 3)
 #: Modules whose public classes may be named by a model file (imported on demand by ``load_model``).
 MODEL_MODULES = ("softkoop.koopman.lifted", "softkoop.koopman.nonlinear", "softkoop.loads.models")
 #: Default limit of the arrays in one model file (the thesis's largest basis, 1,008 functions, needs 8 MB).
@@ -41,8 +45,9 @@ MAX_MEMBERS = 64
 _MAX_META_BYTES = 16 << 20
 _MAX_NDIM = 8
 _NAME = re.compile(r"^([A-Za-z_][A-Za-z0-9_]{0,63})\.npy$")
-_READ_ERRORS = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, NotImplementedError, RuntimeError,
-                OverflowError, MemoryError)
+#: Parsing untrusted bytes can fail in many ways (zipfile, zlib, numpy's header tokenizer raises
+#: tokenize.TokenError, ...): at this boundary every failure becomes a ModelFileError.
+_READ_ERRORS = (Exception,)
 
 
 class ModelFileError(ValueError):
@@ -183,6 +188,27 @@ class ModelArchive(Mapping):
 
     def __exit__(self, *exc: Any) -> None:
         self.close()
+
+
+def read_header(archive: "ModelArchive") -> dict:
+    """The JSON header (member ``meta``) checked for format, version and the keys of that version."""
+    if "meta" not in archive:
+        raise ModelFileError("meta: expected a JSON header string in the model file, received none")
+    try:
+        meta = json.loads(str(archive["meta"]))
+    except json.JSONDecodeError as exc:
+        raise ModelFileError(f"meta: expected valid JSON, received an error at character {exc.pos}: {exc.msg}") from exc
+    except RecursionError as exc:
+        raise ModelFileError("meta: expected a JSON header, received one nested too deeply") from exc
+    if not isinstance(meta, dict):
+        raise ModelFileError(f"meta: expected a JSON object, received {type(meta).__name__}")
+    if meta.get("format") != FILE_FORMAT or meta.get("version") not in _READABLE_VERSIONS:
+        raise ModelFileError(f"meta: expected format {FILE_FORMAT!r} version {FILE_VERSION} (or 2), received "
+                             f"format {meta.get('format')!r} version {meta.get('version')!r}")
+    for key in ("class", "config", "fitted") + (("module", "arrays_sha256") if meta["version"] >= 3 else ()):
+        if key not in meta:
+            raise ModelFileError(f"meta: expected the key {key!r}, received keys {sorted(meta)}")
+    return meta
 
 
 def arrays_digest(arrays: Mapping[str, Any]) -> str:

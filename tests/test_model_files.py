@@ -406,15 +406,33 @@ def test_ranges_are_validated_even_with_a_recomputed_checksum(saved, tmp_path, k
         load_model(attack_range(saved["linear"][1], tmp_path / "r.npz", key, value))
 
 
+def test_an_unparsable_npy_header_is_a_model_file_error(saved, tmp_path):
+    """numpy's header parser raises tokenize.TokenError (not a ValueError) on an unclosed bracket."""
+    meta, arrays = _read(saved["linear"][1])
+    text = b"{'descr': '<f8', 'fortran_order': False, 'shape': (6, 6"
+    raw = b"\x93NUMPY\x01\x00" + len(text.ljust(117) + b"\n").to_bytes(2, "little") + text.ljust(117) + b"\n"
+
+    def broken(zf):
+        zf.writestr("A_.npy", raw + bytes(8 * 36))
+    arrays.pop("A_")
+    with pytest.raises(ModelFileError, match=r"path: expected a readable softkoop model .npz.*TokenError"):
+        load_model(_zip(tmp_path / "h.npz", meta, arrays, broken))
+
+
 def test_only_model_file_errors_escape(saved, tmp_path):
-    """A fuzz of truncations and byte flips of a real file: every failure is a ModelFileError."""
+    """A fuzz of truncations and byte flips of a real file, anywhere and inside the .npy headers
+    (whose parser raised tokenize.TokenError): every failure is a ModelFileError."""
     data = saved["bilinear"][1].read_bytes()
+    heads = [m.start() for m in re.finditer(rb"\x93NUMPY", data)]
     rng = np.random.default_rng(0)
     path = tmp_path / "f.npz"
-    for i in range(60):
-        b = bytearray(data[:int(rng.integers(0, len(data)))] if i % 2 else data)
-        for k in rng.integers(0, len(b), size=3) if len(b) else ():
-            b[k] = int(rng.integers(0, 256))
+    for i in range(900):
+        b = bytearray(data[:int(rng.integers(0, len(data)))] if i % 3 == 0 else data)
+        where = (rng.integers(0, len(b), size=int(rng.integers(1, 6))) if i % 2 else
+                 [int(rng.choice(heads)) + int(rng.integers(10, 118))])
+        for k in where:
+            if k < len(b):
+                b[k] = int(rng.integers(0, 256))
         path.write_bytes(bytes(b))
         try:
             load_model(path)
