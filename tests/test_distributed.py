@@ -171,7 +171,8 @@ def test_errors_name_the_argument(tmp_path, monkeypatch):
         dist.fit(files, sk.LinearKoopman(), client="localhost:8786")
     slow = _trajs(n_traj=1)[0]
     dist.save_trajectory(tmp_path / "slow.npz", Trajectory(slow.t * 2, slow.y, slow.u))
-    with pytest.raises(ValueError, match="files: expected one sampling period"):
+    with pytest.raises(ValueError, match=r"files: expected one sampling period, received Ts = 0.05 s in \S+traj00.npz "
+                                         r"and 0.1 s in \S+slow.npz"):
         dist.fit(files + [tmp_path / "slow.npz"], sk.LinearKoopman(), n_batches=3)
     with pytest.raises(ValueError, match="path: expected a .npz or .csv file name"):
         dist.save_trajectory(tmp_path / "x.txt", slow)

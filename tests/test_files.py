@@ -179,3 +179,18 @@ def test_the_digest_is_of_the_bytes_read(tmp_path):
     _, d2 = read_hashed(path)
     assert d1 != d2 and len(d1) == 64
 
+
+
+def test_fit_recordings_passes_the_reader_options(tmp_path):
+    from softkoop.hardware.workflow import fit_recordings
+
+    rng = np.random.default_rng(3)
+    u = rng.uniform(-1, 1, (80, 1))
+    y = np.zeros((80, 1))
+    for k in range(79):
+        y[k + 1] = 0.9 * y[k] + 0.2 * u[k]
+    path = _write_csv(tmp_path / "ms.csv", ["time", "pos", "volts"], np.column_stack([83.0 * np.arange(80), y, u]),
+                      delimiter="\t")
+    model, _, _ = fit_recordings([path], "linear", 1, 0, read_options={
+        "delimiter": "\t", "time_unit": "ms", "columns": {"t": "time", "y": "pos", "u": "volts"}})
+    assert model.Ts_ == pytest.approx(0.083)

@@ -71,7 +71,10 @@ def _file_pairs(file: str, n_delays: int, digest: str | None = None) -> tuple[Sn
                                         f"(SHA-256 {digest[:12]}... then {got[:12]}...); nothing was fitted, "
                                         "fit again once the files stay put")
     trajs = [t for t in trajs if len(t) >= n_delays + 2]
-    return (snapshot_pairs(trajs, n_delays) if trajs else None), got
+    try:
+        return (snapshot_pairs(trajs, n_delays) if trajs else None), got
+    except ValueError as exc:                  # e.g. trajectories of one file with different Ts
+        raise TrajectoryFileError(file, str(exc)) from exc
 
 
 # -- worker tasks -------------------------------------------------------------------------------
@@ -131,13 +134,17 @@ def _proxy(summaries: list[dict], batches: tuple, run: Callable) -> _ShardedPair
     s0 = summaries[0]
     for s in summaries[1:]:
         if not np.isclose(s["Ts"], s0["Ts"], rtol=1e-9):
-            raise ValueError(f"files: expected one sampling period, received Ts = {s0['Ts']} and {s['Ts']} s")
+            raise ValueError(f"files: expected one sampling period, received Ts = {s0['Ts']:.6g} s in {s0['file']} "
+                             f"and {s['Ts']:.6g} s in {s['file']}")
         for k, name in (("x", "snapshot state"), ("u", "inputs")):
             if s[k][0].shape != s0[k][0].shape:
                 raise ValueError(f"files: expected the same {name} width in every file, received "
-                                 f"{s0[k][0].shape[0]} and {s[k][0].shape[0]} columns")
+                                 f"{s0[k][0].shape[0]} columns in {s0['file']} and {s[k][0].shape[0]} in {s['file']}")
         if (s["w"] is None) != (s0["w"] is None):
-            raise ValueError("files: expected loads w in every file or in none, received a mix")
+            with_w = s0["file"] if s0["w"] is not None else s["file"]
+            without = s["file"] if with_w == s0["file"] else s0["file"]
+            raise ValueError(f"files: expected loads w in every file or in none, received w in {with_w} "
+                             f"but not in {without}")
 
     def rows(key: str) -> np.ndarray | None:
         if s0[key] is None:
