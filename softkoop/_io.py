@@ -9,7 +9,8 @@ untouched; a ``SIGKILL`` at any point leaves the previous file intact and at mos
 
 :func:`atomic_write` yields an open file object; :func:`atomic_path` yields a temporary *path* for
 writers that want a file name (SQLite's backup, a plotting library); :func:`write_text` and
-:func:`write_bytes` are the one-line forms.
+:func:`write_bytes` are the one-line forms. :func:`check_output_path` is the check a command makes on
+an output path before it starts (the final name, not a folder or a dangling link, not one of its inputs).
 """
 from __future__ import annotations
 
@@ -17,9 +18,10 @@ import contextlib
 import os
 import secrets
 from pathlib import Path
-from typing import IO, Any, Iterator
+from typing import IO, Any, Iterable, Iterator
 
-__all__ = ["atomic_write", "atomic_path", "write_text", "write_bytes", "fsync_folder"]
+__all__ = ["atomic_write", "atomic_path", "write_text", "write_bytes", "fsync_folder", "OutputPathError",
+           "check_output_path"]
 
 _TMP_SUFFIX = ".tmp"
 
@@ -133,3 +135,52 @@ def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     with atomic_write(path, "wb") as fh:
         fh.write(data)
     return Path(path)
+
+
+class OutputPathError(ValueError):
+    """An output path that must not be written: a folder, a dangling link, a missing folder, an
+    existing file without ``overwrite``, or one of the command's own inputs."""
+
+
+def check_output_path(path: str | os.PathLike, *, overwrite: bool = False,
+                      inputs: Iterable[str | os.PathLike] = (), suffix: str | None = None,
+                      name: str = "output") -> Path:
+    """The final output path, checked before anything is written.
+
+    Parameters
+    ----------
+    path : str or path
+        The output as given.
+    overwrite : bool
+        Whether an existing file may be replaced.
+    inputs : iterable of path
+        The command's inputs (model, reference, config, recordings): the output may not be any of them.
+    suffix : str, optional
+        Appended when ``path`` lacks it (as :meth:`DynamicalModel.save` appends ``.npz``), so that the
+        existence check is made on the name that will be written.
+    name : str
+        The argument's name in messages (e.g. ``"-o"`` or ``"run.output"``).
+
+    Raises
+    ------
+    OutputPathError
+        Naming the argument, the path and the reason.
+    """
+    p = Path(path)
+    if suffix and p.suffix != suffix and not p.is_dir():
+        p = p.with_name(p.name + suffix)
+    if p.is_dir():
+        raise OutputPathError(f"{name}: expected a file name, received the folder {str(p)!r}")
+    if p.is_symlink() and not p.exists():
+        raise OutputPathError(f"{name}: expected a file name, received a dangling symbolic link {str(p)!r}")
+    if not p.parent.is_dir():
+        raise OutputPathError(f"{name}: expected an existing folder for {str(p)!r}, received a missing "
+                              f"folder {str(p.parent)!r}")
+    for q in inputs:
+        q = Path(q)
+        if (q.exists() and p.exists() and os.path.samefile(p, q)) or p.resolve() == q.resolve():
+            raise OutputPathError(f"{name}: expected an output other than the inputs, received {str(p)!r}, "
+                                  f"which is the input {str(q)!r}")
+    if p.exists() and not overwrite:
+        raise OutputPathError(f"{name}: {str(p)!r} exists; pass overwrite (--overwrite) to replace it")
+    return p

@@ -131,3 +131,23 @@ def test_sigkill_during_a_model_overwrite_keeps_the_previous_model(tmp_path, kil
     assert proc.returncode == -signal.SIGKILL, proc.stderr
     assert path.read_bytes() == before
     np.testing.assert_array_equal(load_model(path).A_, _model().A_)
+
+
+def test_check_output_path_refuses_what_must_not_be_written(tmp_path):
+    from softkoop._io import OutputPathError, check_output_path
+
+    model = _model().save(tmp_path / "model.npz")
+    with pytest.raises(OutputPathError, match=r"-o: '.*model.npz' exists; pass overwrite"):
+        check_output_path(tmp_path / "model", suffix=".npz", name="-o")      # the final name is checked
+    assert check_output_path(tmp_path / "model", suffix=".npz", overwrite=True) == model
+    with pytest.raises(OutputPathError, match="expected a file name, received the folder"):
+        check_output_path(tmp_path, suffix=".npz", overwrite=True)
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
+    with pytest.raises(OutputPathError, match="dangling symbolic link"):
+        check_output_path(tmp_path / "dangling", overwrite=True)
+    with pytest.raises(OutputPathError, match="expected an existing folder"):
+        check_output_path(tmp_path / "no" / "x.sqlite")
+    (tmp_path / "link.npz").symlink_to(model)
+    with pytest.raises(OutputPathError, match=r"expected an output other than the inputs, .*which is the input"):
+        check_output_path(tmp_path / "link.npz", overwrite=True, inputs=[model])
+    assert check_output_path(tmp_path / "run.sqlite", inputs=[model]) == tmp_path / "run.sqlite"
