@@ -80,36 +80,16 @@ class Lift(Protocol):
 _LIFT_TYPES: dict[str, Any] = {}
 
 
-#: Modules whose registered lifts a saved definition may name; :func:`lift_from_dict` imports them on
-#: demand, so loading a model does not depend on what happens to be imported already.
+#: Modules whose registered lifts a saved definition may name; :func:`lift_from_dict` imports only these.
 LIFT_MODULES = ("softkoop.koopman.lifting", "softkoop.koopman.reduction", "softkoop.loads.lifting")
 
 
 def register_lift(cls: type) -> type:
-    """Class decorator: make ``cls`` rebuildable by :func:`lift_from_dict` (``cls.from_dict(d)``);
-    its ``to_dict`` output also names the module (``"module"``) that defines it."""
+    """Class decorator: make ``cls`` rebuildable by :func:`lift_from_dict`; ``to_dict`` names its module."""
     _LIFT_TYPES[cls.__name__] = cls
     to_dict = cls.to_dict
-
-    @functools.wraps(to_dict)
-    def to_dict_with_module(self: Any) -> dict:
-        return {**to_dict(self), "module": cls.__module__}
-
-    cls.to_dict = to_dict_with_module
+    cls.to_dict = functools.wraps(to_dict)(lambda self: {**to_dict(self), "module": cls.__module__})
     return cls
-
-
-def _import_lift(kind: str, module: Any) -> Any:
-    """The registered lift ``kind`` of ``module`` (or of any of :data:`LIFT_MODULES`), importing
-    only modules of that list."""
-    if module is not None and module not in LIFT_MODULES:
-        raise ValueError(f"d['module']: expected one of {list(LIFT_MODULES)}, received {module!r}")
-    for name in (module,) if module is not None else LIFT_MODULES:
-        importlib.import_module(name)
-        cls = _LIFT_TYPES.get(kind)
-        if cls is not None and cls.__module__ == name:
-            return cls
-    return None
 
 
 def check_lift_size(n_features: int, what: str) -> int:
@@ -399,8 +379,16 @@ def lift_from_dict(d: dict) -> Any:
         raise TypeError(f"d: expected a lift definition (dict), received {type(d).__name__}")
     kind, module = d.get("type"), d.get("module")
     cls = _LIFT_TYPES.get(kind) if isinstance(kind, str) else None
-    if isinstance(kind, str) and (cls is None or (module is not None and cls.__module__ != module)):
-        cls = _import_lift(kind, module)
+    if isinstance(kind, str) and (cls is None or module not in (None, cls.__module__)):
+        if module is not None and module not in LIFT_MODULES:
+            raise ValueError(f"d['module']: expected one of {list(LIFT_MODULES)}, received {module!r}")
+        for name in (module,) if module is not None else LIFT_MODULES:
+            importlib.import_module(name)
+            cls = _LIFT_TYPES.get(kind)
+            if cls is not None and cls.__module__ == name:
+                break
+        else:
+            cls = None
     if cls is None:
         raise ValueError(f"d['type']: expected one of {sorted(_LIFT_TYPES)}, received {kind!r}")
     try:
