@@ -153,6 +153,8 @@ def _recording(path, T=12):
 def test_sqlite_recordings_and_foreign_databases(tmp_path):
     (tr,) = read_trajectories(_recording(tmp_path / "r.sqlite"))
     assert len(tr) == 12 and tr.u[3].tolist() == pytest.approx([0.3, 0.0])
+    with pytest.raises(TrajectoryFileError, match=r"r.sqlite: time_unit='ms' applies to CSV and NPZ files"):
+        read_trajectories(tmp_path / "r.sqlite", time_unit="ms")
     foreign = tmp_path / "f.sqlite"
     with sqlite3.connect(foreign) as db:
         db.execute("CREATE TABLE other (x REAL)")

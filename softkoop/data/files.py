@@ -153,6 +153,9 @@ def read_hashed(path: str | os.PathLike, delimiter: str = ",", columns: Mapping 
     p = _regular_file(path)
     suffix = p.suffix.lower()
     if suffix in _SQLITE:
+        if time_unit != "s":
+            raise TrajectoryFileError(p, f"time_unit={time_unit!r} applies to CSV and NPZ files; a recording "
+                                         "stores its times in s (leave time_unit='s')")
         return _read_sqlite(p)
     try:
         raw = p.read_bytes()
