@@ -1,5 +1,5 @@
 """Property-based fuzzing (hypothesis, derandomized) of the two parsers that face the outside world:
-the serial frame parser (:mod:`softkoop.hardware.protocol`) and the NatNet packet handler.
+the serial frame parser (:mod:`softkoop.hardware.wire`) and the NatNet packet handler.
 
 Properties: no exception escapes; no false frame (every frame the serial parser returns was really
 in the stream, every valid frame embedded in garbage is found, a truncated NatNet packet is never
@@ -20,7 +20,7 @@ from natnet import Version
 
 from softkoop.hardware import NatNetSource
 from softkoop.hardware.fake_natnet import encode_frame
-from softkoop.hardware.protocol import ACK, CMD_SET, CMD_ZERO, MAX_CHANNELS, FrameParser, encode_ack, \
+from softkoop.hardware.wire import ACK, CMD_SET, CMD_ZERO, MAX_CHANNELS, FrameParser, encode_ack, \
     encode_command, encode_zero
 
 FUZZ = settings(max_examples=300, derandomize=True, deadline=None,

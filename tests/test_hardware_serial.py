@@ -9,7 +9,7 @@ import serial
 
 from softkoop.hardware import (ControlLoop, FakeClock, FakeFirmware, Fault, LoopSettings, LoopStatus,
                                PressureCalibration, SerialRegulator, SimRig)
-from softkoop.hardware.protocol import (ACK, CMD_SET, FrameParser, counts_to_volts, crc16, encode_ack,
+from softkoop.hardware.wire import (ACK, CMD_SET, FrameParser, counts_to_volts, crc16, encode_ack,
                                         encode_command, encode_zero, volts_to_counts)
 
 CAL = PressureCalibration.enfield(3)

@@ -1,7 +1,7 @@
 """The hardware interface: the thesis's rigs behind small interfaces, with loopback emulators.
 
 - Interfaces (:mod:`.interfaces`): a pressure output, a pose source, a clock (:mod:`.clock`).
-- Outputs: :class:`SerialRegulator` (the framed protocol of :mod:`.protocol`, documented in
+- Outputs: :class:`SerialRegulator` (the wire format of :mod:`.wire`, documented in
   ``book/hardware_protocol.md``), tested against :class:`FakeFirmware` on a pty.
 - Pose sources: :class:`NatNetSource` (OptiTrack), tested against :class:`FakeNatNetServer`, and
   :class:`UdpPoseSource` / :class:`ZmqPoseSource` for other trackers (a webcam laser-dot tracker, a PhaseSpace bridge).

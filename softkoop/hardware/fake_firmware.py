@@ -23,7 +23,7 @@ import numpy as np
 
 from .._validation import check_int, check_positive
 from ._threads import start_daemon, stop_thread
-from .protocol import (CMD_SET, CMD_ZERO, STATUS_BAD_LENGTH, STATUS_OK, STATUS_WATCHDOG_FIRED, FrameParser,
+from .wire import (CMD_SET, CMD_ZERO, STATUS_BAD_LENGTH, STATUS_OK, STATUS_WATCHDOG_FIRED, FrameParser,
                        counts_to_volts, encode_ack, volts_to_counts)
 
 __all__ = ["FakeFirmware"]

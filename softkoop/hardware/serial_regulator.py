@@ -1,6 +1,6 @@
 """Pressure regulators driven through a microcontroller + DAC on a serial port (pyserial).
 
-Each :meth:`SerialRegulator.write` sends one ``command`` frame of :mod:`.protocol` and waits up
+Each :meth:`SerialRegulator.write` sends one ``command`` frame of :mod:`.wire` and waits up
 to ``ack_timeout`` for the acknowledgement echoing its sequence number. The firmware zeroes every
 output 150 ms after the last valid frame, which is the only protection that survives a dead host;
 :meth:`SerialRegulator.safe_state` zeroes them at once and never raises.
@@ -16,7 +16,7 @@ import serial
 
 from .._validation import check_positive
 from .interfaces import Ack, PressureCalibration
-from .protocol import (ACK, MAX_CHANNELS, STATUS_BAD_LENGTH, STATUS_OK, STATUS_WATCHDOG_FIRED, FrameParser,
+from .wire import (ACK, MAX_CHANNELS, STATUS_BAD_LENGTH, STATUS_OK, STATUS_WATCHDOG_FIRED, FrameParser,
                        counts_to_volts, encode_command, encode_zero, volts_to_counts)
 
 __all__ = ["SerialRegulator", "check_encodable"]

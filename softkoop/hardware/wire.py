@@ -1,4 +1,4 @@
-"""The framed binary protocol between the host and the regulator firmware.
+"""The wire format between the host and the regulator firmware: framing, CRC, counts <-> volts.
 
 See ``book/hardware_protocol.md`` for the contract a microcontroller must honour. In short (all
 integers little-endian, CRC-16/CCITT-FALSE, polynomial 0x1021, initial value 0xFFFF, computed
@@ -8,7 +8,8 @@ over everything after the two sync bytes and before the CRC)::
     zero     A5 5A | 02 | seq:u16 | n:u8 = 0               | crc:u16    host -> device
     ack      A5 5A | 81 | seq:u16 | status:u8 | n:u8 | counts:u16 * n | crc:u16   device -> host
 
-``counts`` 0..65535 span 0..``full_scale`` volts. The ack echoes the sequence number and the
+``counts`` 0..65535 span 0..:data:`FULL_SCALE` (10 V) unless a device's firmware documents another
+``full_scale``; that is the device's scale, never the host's limit (a rig's ``v_max``). The ack echoes the sequence number and the
 counts the device now holds. :class:`FrameParser` finds frames in a byte stream and
 resynchronizes after garbage or a CRC error.
 """
@@ -21,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["SYNC", "CMD_SET", "CMD_ZERO", "ACK", "STATUS_OK", "STATUS_WATCHDOG_FIRED", "STATUS_BAD_LENGTH",
-           "MAX_CHANNELS", "crc16", "volts_to_counts", "counts_to_volts", "encode_command", "encode_zero",
+           "MAX_CHANNELS", "COUNTS_MAX", "FULL_SCALE", "crc16", "volts_to_counts", "counts_to_volts", "encode_command", "encode_zero",
            "encode_ack", "Frame", "FrameParser"]
 
 SYNC = b"\xA5\x5A"
@@ -33,6 +34,8 @@ STATUS_WATCHDOG_FIRED = 0x01   # outputs were zeroed by the 150 ms watchdog sinc
 STATUS_BAD_LENGTH = 0x02       # channel count does not match the device: command rejected
 MAX_CHANNELS = 32
 COUNTS_MAX = 65535
+#: volts at ``COUNTS_MAX`` counts, as the firmware contract (``book/hardware_protocol.md``) defines them
+FULL_SCALE = 10.0
 
 
 def crc16(data: bytes) -> int:
@@ -40,8 +43,8 @@ def crc16(data: bytes) -> int:
     return binascii.crc_hqx(bytes(data), 0xFFFF)
 
 
-def volts_to_counts(volts, full_scale: float = 10.0) -> np.ndarray:
-    """Volts ``(m,)`` -> uint16 counts, rounded and saturated to 0..65535.
+def volts_to_counts(volts, full_scale: float = FULL_SCALE) -> np.ndarray:
+    """Volts ``(m,)`` -> uint16 counts, rounded and saturated to 0..65535 (``full_scale``: the device's V).
 
     Raises
     ------
@@ -54,8 +57,8 @@ def volts_to_counts(volts, full_scale: float = 10.0) -> np.ndarray:
     return np.clip(np.rint(v / full_scale * COUNTS_MAX), 0, COUNTS_MAX).astype(np.uint16)
 
 
-def counts_to_volts(counts, full_scale: float = 10.0) -> np.ndarray:
-    """uint16 counts -> volts."""
+def counts_to_volts(counts, full_scale: float = FULL_SCALE) -> np.ndarray:
+    """uint16 counts -> volts (``full_scale``: the device's volts at 65535 counts)."""
     return np.asarray(counts, dtype=float) * (full_scale / COUNTS_MAX)
 
 
