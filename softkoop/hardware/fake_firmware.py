@@ -23,7 +23,7 @@ import numpy as np
 
 from .._validation import check_int, check_positive
 from ._threads import start_daemon, stop_thread
-from .wire import (CMD_SET, CMD_ZERO, STATUS_BAD_LENGTH, STATUS_OK, STATUS_WATCHDOG_FIRED, FrameParser,
+from .wire import (CMD_SET, CMD_ZERO, FULL_SCALE, STATUS_BAD_LENGTH, STATUS_OK, STATUS_WATCHDOG_FIRED, FrameParser,
                        counts_to_volts, encode_ack, volts_to_counts)
 
 __all__ = ["FakeFirmware"]
@@ -38,13 +38,15 @@ class FakeFirmware:
         Number of DAC channels.
     watchdog : float, default 0.150
         Outputs go to zero this long after the last valid frame, s.
-    full_scale : float, default 10.0
-        Volts at 65535 counts.
     log_size : int, default 100000
         Commands kept in :attr:`received` (the newest; 100000 is 2.3 h at 12 Hz).
 
     Attributes
     ----------
+    full_scale : float
+        Volts at 65535 counts: always the protocol's :data:`~softkoop.hardware.wire.FULL_SCALE`
+        (10 V), so that an emulated rig tests the real counts <-> volts mapping and a host that
+        encodes with another scale (or with its own limit) is caught by what the device holds.
     events : list of (float, ndarray)
         ``(time.monotonic(), counts)`` each time the outputs changed.
     watchdog_trips : list of float
@@ -63,10 +65,11 @@ class FakeFirmware:
         what is held, as the protocol requires.
     """
 
-    def __init__(self, n_channels: int, watchdog: float = 0.150, full_scale: float = 10.0, log_size: int = 100_000):
+    full_scale = FULL_SCALE
+
+    def __init__(self, n_channels: int, watchdog: float = 0.150, log_size: int = 100_000):
         self.n_channels = check_int("n_channels", n_channels, 1)
         self.watchdog = check_positive("watchdog", watchdog)
-        self.full_scale = check_positive("full_scale", full_scale)
         self.counts = np.zeros(self.n_channels, dtype=np.uint16)
         self.events: list[tuple[float, np.ndarray]] = []
         self.received: deque[tuple[float, str, int, np.ndarray]] = deque(maxlen=check_int("log_size", log_size, 1))

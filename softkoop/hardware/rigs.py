@@ -10,7 +10,9 @@ Three kinds of rig::
 
 Keys (all optional except where a kind needs them): ``plant`` (class name in
 :mod:`softkoop.systems`), ``plant_kwargs`` (table), ``channels``, ``full_scale_kpa`` (140),
-``v_max`` (10), ``port``, ``baudrate``, ``ack_timeout`` (s; 0.02 on hardware, 0.05 emulated),
+``v_max`` (10: the host's limit, V), ``full_scale`` (hardware only: the device's volts at 65535
+counts, 10 unless its firmware documents another; ``v_max`` above it is refused), ``port`` (a
+device path; pyserial URLs only with ``allow_url = true``), ``baudrate``, ``ack_timeout`` (s; 0.02 on hardware, 0.05 emulated),
 ``write_timeout`` (s; 0.05 on hardware, 0.5 emulated), ``clock`` ("real" or "fake", sim only),
 ``frame_rate`` (emulated, default 120), ``natnet_version`` (emulated, e.g. [4, 1]), ``faults`` (table of
 :class:`FaultSpec` fields, sim only), ``seed`` (sim), ``reset_kwargs`` (table), and a ``[source]``
@@ -31,6 +33,7 @@ import numpy as np
 from .._validation import check_int, check_positive
 from ..systems.base import check_plant
 from .clock import FakeClock, MonotonicClock
+from .config import ConfigError, boolean, number, string
 from .fake_firmware import FakeFirmware
 from .fake_natnet import FakeNatNetServer
 from .interfaces import PressureCalibration
@@ -38,12 +41,14 @@ from .natnet_source import NatNetSource
 from .serial_regulator import SerialRegulator, check_encodable
 from .simrig import FaultSpec, PlantEmulator, SimRig
 from .udp_source import UdpPoseSource, ZmqPoseSource
+from .wire import FULL_SCALE
 
 __all__ = ["Rig", "build_plant", "build_rig", "RIG_KEYS", "SOURCE_KEYS", "EMULATED_FRAME_RATE",
            "EMULATED_LOOP_DEFAULTS"]
 
 RIG_KEYS = {"kind", "plant", "plant_kwargs", "channels", "full_scale_kpa", "v_max", "port", "baudrate", "clock",
-            "frame_rate", "natnet_version", "faults", "seed", "reset_kwargs", "ack_timeout", "write_timeout"}
+            "frame_rate", "natnet_version", "faults", "seed", "reset_kwargs", "ack_timeout", "write_timeout",
+            "full_scale", "allow_url"}
 SOURCE_KEYS = {"natnet": {"kind", "server", "command_port", "data_port", "rigid_body_id", "components", "scale",
                           "local", "connect_timeout", "keepalive", "workspace", "max_frame_jump"},
                "udp": {"kind", "port", "host", "n_outputs", "sender", "workspace", "max_frame_jump"},
@@ -124,6 +129,20 @@ def _calibration(cfg: dict, m: int, plant=None) -> PressureCalibration:
     return PressureCalibration.enfield(m, full, v_max)
 
 
+def _device_scale(cfg: dict, kind: str) -> float:
+    """The device's full scale (V at 65535 counts), with the host's ``v_max`` checked to stay within it."""
+    full = FULL_SCALE
+    if "full_scale" in cfg:
+        if kind != "hardware":
+            raise ConfigError(f"rig.full_scale: only a 'hardware' rig's firmware may have another scale (the "
+                              f"fake firmware uses the protocol's {FULL_SCALE:g} V), received {cfg['full_scale']!r}")
+        full = number("rig.full_scale", cfg["full_scale"], unit="V")
+    if "v_max" in cfg and number("rig.v_max", cfg["v_max"], unit="V") > full:
+        raise ConfigError(f"rig.v_max: expected at most the device's full scale {full:g} V (rig.full_scale), "
+                          f"received {cfg['v_max']!r}")
+    return full
+
+
 def build_rig(config: dict, plant=None) -> Rig:
     """Build the rig described by ``config["rig"]`` (and ``config["source"]``); see the module docstring.
 
@@ -152,14 +171,14 @@ def build_rig(config: dict, plant=None) -> Rig:
         return Rig(sim.output, sim.source, clock, cal, plant, loop_defaults=defaults)
     clock = MonotonicClock()
     if kind == "emulated":
-        cal = check_encodable(_calibration(cfg, plant.n_inputs, plant), float(cfg.get("v_max", 10.0)))
+        cal = check_encodable(_calibration(cfg, plant.n_inputs, plant), _device_scale(cfg, kind))
         rig = Rig(None, None, clock, cal, plant, loop_defaults=dict(EMULATED_LOOP_DEFAULTS))
-        rig.firmware = rig._stack.enter_context(FakeFirmware(cal.n_channels, full_scale=float(cfg.get("v_max", 10.0))))
+        rig.firmware = rig._stack.enter_context(FakeFirmware(cal.n_channels))
         rig.server = rig._stack.enter_context(FakeNatNetServer(tuple(cfg.get("natnet_version", (4, 1)))))
         frame_rate = check_positive("rig.frame_rate", cfg.get("frame_rate", EMULATED_FRAME_RATE))
         rig.emulator = PlantEmulator(plant, rig.firmware, rig.server, frame_rate=frame_rate)
         rig._stack.enter_context(rig.emulator.start(**cfg.get("reset_kwargs", {})))
-        rig.output = SerialRegulator(rig.firmware.port, cal, full_scale=float(cfg.get("v_max", 10.0)),
+        rig.output = SerialRegulator(rig.firmware.port, cal, full_scale=rig.firmware.full_scale,
                                      ack_timeout=check_positive("rig.ack_timeout", cfg.get("ack_timeout", 0.05)),
                                      write_timeout=check_positive("rig.write_timeout",
                                                                   cfg.get("write_timeout", 0.5)))
@@ -169,11 +188,16 @@ def build_rig(config: dict, plant=None) -> Rig:
     if kind == "hardware":
         if "port" not in cfg:
             raise ValueError("rig.port: a 'hardware' rig needs the regulator's serial port, received none")
-        cal = check_encodable(_calibration(cfg, cfg.get("channels", 3)), float(cfg.get("v_max", 10.0)))
-        out = SerialRegulator(cfg["port"], cal, baudrate=int(cfg.get("baudrate", 115200)),
+        full = _device_scale(cfg, kind)
+        cal = check_encodable(_calibration(cfg, cfg.get("channels", 3)), full)
+        port, allow_url = string("rig.port", cfg["port"]), boolean("rig.allow_url", cfg.get("allow_url", False))
+        if "://" in port and not allow_url:
+            raise ConfigError(f"rig.port: expected a serial device path (e.g. /dev/ttyACM0), received the URL "
+                              f"{port!r}; set rig.allow_url = true to use pyserial URLs")
+        out = SerialRegulator(port, cal, baudrate=int(cfg.get("baudrate", 115200)),
                               ack_timeout=check_positive("rig.ack_timeout", cfg.get("ack_timeout", 0.02)),
                               write_timeout=check_positive("rig.write_timeout", cfg.get("write_timeout", 0.05)),
-                              full_scale=float(cfg.get("v_max", 10.0)))
+                              full_scale=full, allow_url=allow_url)
         src_cfg = dict(config.get("source", {}))
         skind = src_cfg.get("kind", "natnet")
         if skind not in SOURCE_KEYS:

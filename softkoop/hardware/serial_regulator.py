@@ -16,15 +16,16 @@ import serial
 
 from .._validation import check_positive
 from .interfaces import Ack, PressureCalibration
-from .wire import (ACK, MAX_CHANNELS, STATUS_BAD_LENGTH, STATUS_OK, STATUS_WATCHDOG_FIRED, FrameParser,
+from .locks import ResourceBusy, acquire_port_lock, release
+from .wire import (ACK, FULL_SCALE, MAX_CHANNELS, STATUS_BAD_LENGTH, STATUS_OK, STATUS_WATCHDOG_FIRED, FrameParser,
                        counts_to_volts, encode_command, encode_zero, volts_to_counts)
 
 __all__ = ["SerialRegulator", "check_encodable"]
 
 
-def check_encodable(calibration: PressureCalibration, full_scale: float = 10.0) -> PressureCalibration:
+def check_encodable(calibration: PressureCalibration, full_scale: float = FULL_SCALE) -> PressureCalibration:
     """Refuse a calibration the protocol cannot carry: more than ``MAX_CHANNELS`` (32) channels, or
-    limits outside ``0 .. full_scale`` V (the DAC counts span exactly that range).
+    limits outside ``0 .. full_scale`` V (the device's scale: its counts span exactly that range).
 
     Raises
     ------
@@ -49,27 +50,43 @@ class SerialRegulator:
     Parameters
     ----------
     port : str
-        Device path or pyserial URL (``/dev/ttyACM0``, ``loop://``, a pty path).
+        Device path (``/dev/ttyACM0``, a pty path). A pyserial URL (``loop://``, ``socket://``,
+        ``spy://``, ...) is refused unless ``allow_url`` (``spy://`` writes a log to any file and
+        ``socket://`` opens a TCP connection: never from a configuration by accident).
     calibration : PressureCalibration
-        Channel count (at most 32), limits (within ``0 .. full_scale``) and volts <-> kPa map.
+        Channel count (at most 32) and the host's limits ``v_min .. v_max`` (within
+        ``0 .. full_scale``), volts <-> kPa map.
     baudrate : int, default 115200
     ack_timeout : float, default 0.02
         Longest wait for an acknowledgement, s.
     full_scale : float, default 10.0
-        Volts at 65535 counts.
+        The DEVICE's volts at 65535 counts (:data:`~softkoop.hardware.wire.FULL_SCALE` unless its
+        firmware documents another). Commands are encoded and acknowledgements decoded with it;
+        the host's limit is ``calibration.v_max``, never this.
     write_timeout : float, default 0.05
         Longest time one frame may take to leave the host, s (pyserial's ``write_timeout``; a
         longer wait raises, and the loop stops with ``OUTPUT_ERROR``).
+    allow_url : bool, default False
+        Accept a pyserial URL as ``port`` (emulators and tests).
+
+    The port is opened exclusively (pyserial's ``exclusive=True`` and a lock file, see
+    :mod:`.locks`): a second owner, in this process or another, gets :class:`ResourceBusy`.
     """
 
     def __init__(self, port: str, calibration: PressureCalibration, baudrate: int = 115200,
-                 ack_timeout: float = 0.02, full_scale: float = 10.0, write_timeout: float = 0.05):
+                 ack_timeout: float = 0.02, full_scale: float = FULL_SCALE, write_timeout: float = 0.05,
+                 allow_url: bool = False):
         self.port = str(port)
         self.baudrate = int(baudrate)
         self.ack_timeout = check_positive("ack_timeout", ack_timeout)
         self.full_scale = check_positive("full_scale", full_scale)
         self.write_timeout = check_positive("write_timeout", write_timeout)
         self.calibration = check_encodable(calibration, self.full_scale)
+        self.allow_url = bool(allow_url)
+        if "://" in self.port and not self.allow_url:
+            raise ValueError(f"port: expected a serial device path (e.g. /dev/ttyACM0), received the URL "
+                             f"{self.port!r}; pass allow_url=True (rig.allow_url = true) to use pyserial URLs")
+        self._port_lock: int | None = None
         self._ser: serial.Serial | None = None
         self._parser = FrameParser()
         self._lock = threading.RLock()
@@ -81,14 +98,26 @@ class SerialRegulator:
 
         Raises
         ------
+        ResourceBusy
+            Another owner (process or object) holds the port.
         serial.SerialException
             The port cannot be opened.
         """
         with self._lock:
             if self._ser is None:
-                self._ser = serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=0.001,
-                                                  write_timeout=self.write_timeout)
-                self._ser.reset_input_buffer()
+                url = "://" in self.port
+                self._port_lock = None if url else acquire_port_lock(self.port)
+                try:
+                    opener = serial.serial_for_url if url else serial.Serial
+                    self._ser = opener(self.port, baudrate=self.baudrate, timeout=0.001,
+                                       write_timeout=self.write_timeout, exclusive=True)
+                    self._ser.reset_input_buffer()
+                except serial.SerialException as exc:
+                    release(self._port_lock)
+                    self._port_lock, self._ser = None, None
+                    if "exclusively lock" in str(exc):
+                        raise ResourceBusy(f"port: {self.port} is held by another program ({exc})") from exc
+                    raise
 
     @property
     def is_open(self) -> bool:
@@ -155,6 +184,8 @@ class SerialRegulator:
                 except Exception as exc:
                     log.warning("%s: close failed (%s)", self.port, exc)
                 self._ser = None
+                release(self._port_lock)
+                self._port_lock = None
 
     def __enter__(self) -> "SerialRegulator":
         self.open()

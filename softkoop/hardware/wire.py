@@ -9,9 +9,9 @@ over everything after the two sync bytes and before the CRC)::
     ack      A5 5A | 81 | seq:u16 | status:u8 | n:u8 | counts:u16 * n | crc:u16   device -> host
 
 ``counts`` 0..65535 span 0..:data:`FULL_SCALE` (10 V) unless a device's firmware documents another
-``full_scale``; that is the device's scale, never the host's limit (a rig's ``v_max``). The ack echoes the sequence number and the
-counts the device now holds. :class:`FrameParser` finds frames in a byte stream and
-resynchronizes after garbage or a CRC error.
+``full_scale``; that is the device's scale, never the host's limit (a rig's ``v_max``). The ack
+echoes the sequence number and the counts the device now holds. :class:`FrameParser` finds frames
+in a byte stream and resynchronizes after garbage or a CRC error.
 """
 from __future__ import annotations
 
@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["SYNC", "CMD_SET", "CMD_ZERO", "ACK", "STATUS_OK", "STATUS_WATCHDOG_FIRED", "STATUS_BAD_LENGTH",
-           "MAX_CHANNELS", "COUNTS_MAX", "FULL_SCALE", "crc16", "volts_to_counts", "counts_to_volts", "encode_command", "encode_zero",
-           "encode_ack", "Frame", "FrameParser"]
+           "MAX_CHANNELS", "COUNTS_MAX", "FULL_SCALE", "crc16", "volts_to_counts", "counts_to_volts",
+           "encode_command", "encode_zero", "encode_ack", "Frame", "FrameParser"]
 
 SYNC = b"\xA5\x5A"
 CMD_SET = 0x01
