@@ -7,8 +7,6 @@ import sqlite3
 import subprocess
 import sys
 import textwrap
-import time
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -21,6 +19,8 @@ from softkoop.hardware.config import ConfigError
 from softkoop.hardware.locks import ResourceBusy
 from softkoop.hardware.wire import FULL_SCALE, volts_to_counts
 from softkoop.systems import FirstOrderLag
+from test_fault_injection import Hold3V
+from test_hardware_cli import SIM
 
 
 def hardware_cfg(port, **rig):
@@ -128,3 +128,146 @@ def test_a_second_process_on_the_same_serial_port_exits_64_and_names_it(tmp_path
     assert f"port: {fw.port} is in use by another owner (pid {holder.pid}" in second.stderr
     assert "Traceback" not in second.stderr
     assert not [f for _, kind, _, f in fw.received if kind == "set"]   # the second process never sent a command
+
+
+# -- 2: one writer per recording --------------------------------------------------------------------------------------
+def row(k):
+    return {"seq": k, "t_mono": 0.1 * k, "deadline": 0.1 * k, "u_req": [1.0, 1.0], "u_app": [1.0, 1.0],
+            "y": [0.1 * k, 0.0]}
+
+
+def test_a_second_writer_of_a_recording_is_refused_and_touches_nothing(tmp_path):
+    path = tmp_path / "shared.sqlite"
+    with Recorder(path, 2, 2) as first:
+        for k in range(5):
+            first.append(row(k))
+        for overwrite in (False, True):
+            with pytest.raises((ResourceBusy, FileExistsError)):
+                Recorder(path, 2, 2, overwrite=overwrite)
+        with pytest.raises(ResourceBusy, match=r"path: the recording .*shared.sqlite' is held by another owner"):
+            Recorder(path, 2, 2, overwrite=True)
+        first.append(row(5))
+    assert read_recording(path)["seq"].tolist() == [0, 1, 2, 3, 4, 5]
+    with Recorder(path, 2, 2, overwrite=True) as again:                # the writer closed: replaced
+        again.append(row(0))
+    assert read_recording(path)["seq"].tolist() == [0]
+
+
+def test_a_symbolic_link_as_recording_is_refused(tmp_path):
+    target = tmp_path / "model.npz"
+    target.write_bytes(b"precious")
+    (tmp_path / "link.sqlite").symlink_to(target)
+    with pytest.raises(ConfigError, match=r"path: expected a regular file or a new path"):
+        Recorder(tmp_path / "link.sqlite", 2, 2, overwrite=True)
+    assert target.read_bytes() == b"precious"
+
+
+@pytest.mark.timeout(90)
+def test_collect_overwrite_onto_a_recording_another_process_writes_exits_64_and_keeps_its_rows(tmp_path):
+    path = tmp_path / "shared.sqlite"
+    cfg = tmp_path / "sim.toml"
+    cfg.write_text(SIM.format(duration=2.0, out=path.as_posix()))
+    with Recorder(path, 2, 2) as first:                  # "the first run", still recording
+        for k in range(5):
+            first.append(row(k))
+        second = subprocess.run([sys.executable, "-m", "softkoop", "collect", str(cfg), "--no-progress",
+                                 "--overwrite"], capture_output=True, text=True, timeout=60)
+        first.append(row(5))
+    assert second.returncode == EXIT_CONFIG, second.stderr
+    assert "is held by another owner" in second.stderr and "Traceback" not in second.stderr
+    assert read_recording(path)["seq"].tolist() == [0, 1, 2, 3, 4, 5]
+
+
+# -- 6: storage faults --------------------------------------------------------------------------------------------
+class FullDisk:
+    """An sqlite connection whose INSERTs fail with 'database or disk is full' after ``rows`` of them."""
+
+    def __init__(self, db, rows):
+        self.db, self.rows = db, rows
+
+    def execute(self, sql, *args):
+        if sql.startswith("INSERT"):
+            if self.rows <= 0:
+                raise sqlite3.OperationalError("database or disk is full")
+            self.rows -= 1
+        return self.db.execute(sql, *args)
+
+    def close(self):
+        self.db.close()
+
+
+def full_disk_recorder(rows):
+    class FullDiskRecorder(Recorder):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            self._db = FullDisk(self._db, rows)
+    return FullDiskRecorder
+
+
+def test_a_full_disk_stops_the_loop_with_storage_error_outputs_zeroed_rows_kept(tmp_path):
+    clock = FakeClock()
+    rig = SimRig(FirstOrderLag(), clock)
+    settings = LoopSettings(watchdog_thread=False, threaded_controller=False)
+    rec = full_disk_recorder(7)(tmp_path / "full.sqlite", 2, 2)
+    loop = ControlLoop(20.0, rig.output, rig.source, Hold3V(), rec, clock, settings=settings)
+    with loop:
+        report = loop.run(n_ticks=50)
+    rec.close()
+    assert report.status is LoopStatus.FAULT and report.fault & Fault.STORAGE_ERROR
+    assert report.ticks == 8 and "STORAGE_ERROR at tick 7" in report.message and "disk is full" in report.message
+    assert np.all(rig._u == 0)                                 # safe state
+    r = read_recording(tmp_path / "full.sqlite")
+    assert r["seq"].tolist() == list(range(7)) and np.allclose(r["u_app"], 2.0)
+
+
+@pytest.mark.timeout(60)
+def test_collect_on_a_full_disk_exits_2_with_a_named_fault_and_no_traceback(tmp_path, monkeypatch, caplog):
+    import softkoop.hardware as hardware
+
+    monkeypatch.setattr(hardware, "Recorder", full_disk_recorder(10))
+    cfg = tmp_path / "sim.toml"
+    cfg.write_text(SIM.format(duration=3.0, out=(tmp_path / "c.sqlite").as_posix()))
+    with caplog.at_level(logging.ERROR):
+        assert main(["collect", str(cfg), "--no-progress"]) == EXIT_FAULT
+    assert "stopped by STORAGE_ERROR at tick 10" in caplog.text and "database or disk is full" in caplog.text
+    assert read_recording(tmp_path / "c.sqlite")["seq"].size == 10
+
+
+# -- 10: clock jumps ----------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("which, dt", [("wall", 3600.0), ("wall", -3600.0), ("monotonic", 3600.0),
+                                       ("monotonic", 1.0)])
+def test_a_clock_jump_mid_run_is_a_named_fault_and_a_stop(tmp_path, which, dt):
+    clock = FakeClock()
+    rig = SimRig(FirstOrderLag(), clock)
+    settings = LoopSettings(watchdog_thread=False, threaded_controller=False)
+    with Recorder(tmp_path / "j.sqlite", 2, 2) as rec:
+        loop = ControlLoop(20.0, rig.output, rig.source, Hold3V(), rec, clock, settings=settings)
+
+        def on_tick(k, m, applied, fault):
+            if k == 11:
+                clock.jump(dt, which)
+
+        with loop:
+            report = loop.run(n_ticks=100, on_tick=on_tick)
+    assert report.status is LoopStatus.FAULT and report.fault == Fault.CLOCK_JUMP
+    assert report.ticks == 13 and report.skipped_periods == 0
+    assert "stopped by CLOCK_JUMP at tick 12" in report.message
+    assert ("wall clock jumped" if which == "wall" else "loop's clock jumped") in report.message
+    assert np.all(rig._u == 0)
+    r = read_recording(tmp_path / "j.sqlite")
+    assert r["seq"].size == 13 and np.all(r["u_app"][-1] == 0) and int(r["fault"][-1]) & Fault.CLOCK_JUMP
+
+
+def test_a_clock_within_the_tolerance_and_late_wakeups_are_not_jumps():
+    clock = FakeClock(lateness=[0.0] * 5 + [0.4])          # one wake-up 8 periods late: both clocks move
+    rig = SimRig(FirstOrderLag(), clock)
+    settings = LoopSettings(watchdog_thread=False, threaded_controller=False, max_consecutive_misses=3)
+    loop = ControlLoop(20.0, rig.output, rig.source, Hold3V(), None, clock, settings=settings)
+
+    def on_tick(k, m, applied, fault):
+        if k == 20:
+            clock.jump(0.1, "wall")                          # 2 periods: within max_clock_jump = 3
+
+    with loop:
+        report = loop.run(n_ticks=60, on_tick=on_tick)
+    assert report.status is LoopStatus.COMPLETED and report.deadline_misses == 1 and report.skipped_periods == 8

@@ -16,7 +16,10 @@ raised, or the device's own watchdog zeroed the outputs
 (:data:`~softkoop.hardware.settings.COMPLETION_FAULTS`); overruns alone leave it
 ``COMPLETED`` (a loaded host overruns once in a while, and the shifted plan is the designed answer)
 and are counted in the report and its message. A :class:`~softkoop.hardware.Watchdog` zeroes the
-pressures when the heartbeat or the measurements go stale. ``safe_state()`` is called in
+pressures when the heartbeat or the measurements go stale. A jump of the loop's clock or of the
+wall clock between two ticks (:class:`~softkoop.hardware.clock.ClockGuard`) stops the run with
+``CLOCK_JUMP`` (no periods are skipped on its account), and a row that cannot be recorded (disk
+full, I/O error) with ``STORAGE_ERROR``; the rows before it are kept. ``safe_state()`` is called in
 ``finally``: after every run, on every exception and on SIGINT (``KeyboardInterrupt``; the CLI
 turns SIGTERM and SIGHUP into one too).
 
@@ -41,8 +44,9 @@ from .._validation import as_matrix, check_int, check_positive
 from ..mpc.protocol import check_controller
 from ._plan import Plan, check_result
 from ._threads import DaemonWorker, close_quietly
-from .clock import MonotonicClock
+from .clock import ClockGuard, MonotonicClock
 from .interfaces import HardwareFault
+from .recording import StorageError
 from .safety import Fault, SafetyFilter
 from .settings import COMPLETION_FAULTS, PERSISTENT, LoopReport, LoopSettings, LoopStatus
 from .watchdog import Watchdog
@@ -124,6 +128,7 @@ class ControlLoop:
         self.reference = reference
         self.watchdog = Watchdog(output, source, self.clock, s.heartbeat_timeout * self.period,
                                  s.max_age * self.period)
+        self._clocks = ClockGuard(self.clock, s.max_clock_jump * self.period)
         self._worker: DaemonWorker | None = None
         self._pending: tuple[cf.Future, int] | None = None
         self._opened = False
@@ -261,10 +266,13 @@ class ControlLoop:
         s, T = self.settings, self.period
         deadline = t0 + k * T
         self.clock.sleep_until(deadline)
-        now = self.clock.now()
+        now, wall, jump = self._clocks.read()
         late = now - deadline
         fault, skipped = Fault.NONE, 0
-        if late > s.miss_tolerance * T:
+        if jump:                            # never skip periods on a clock that cannot be trusted
+            fault |= Fault.CLOCK_JUMP
+            message = f"stopped by CLOCK_JUMP at tick {k}: {jump}"
+        elif late > s.miss_tolerance * T:
             fault |= Fault.DEADLINE_MISS
             run.misses += 1
             run.consec_miss += 1
@@ -290,22 +298,28 @@ class ControlLoop:
         applied = safe.applied
         run.consec_err = run.consec_err + 1 if fault & PERSISTENT else 0
         stopping = Fault.NONE
-        if run.consec_miss >= s.max_consecutive_misses:
+        if jump:
+            stopping = Fault.CLOCK_JUMP
+        elif run.consec_miss >= s.max_consecutive_misses:
             stopping = Fault.TOO_MANY_MISSES
         elif run.consec_bad >= s.max_bad_measurements:
             stopping = mfault
         elif run.consec_err >= s.max_consecutive_errors:
             stopping = Fault.TOO_MANY_ERRORS | (fault & PERSISTENT)
-        recorded = []
+        recorded, lost = [], []
 
         def record(bits):
             if self.recorder is not None:
-                self.recorder.append({
-                    "seq": self.seq, "t_mono": now, "t_wall": time.time(), "deadline": deadline,
-                    "lateness": late, "skipped": skipped, "meas_age": age,
-                    "frame": None if m is None else m.frame, "miss": int(bool(bits & Fault.DEADLINE_MISS)),
-                    "fault": int(bits), "solve_time": solve_time, "status": ctrl_status,
-                    "u_req": u_req, "u_app": applied, "y": None if m is None else m.y})
+                try:
+                    self.recorder.append({
+                        "seq": self.seq, "t_mono": now, "t_wall": wall, "deadline": deadline,
+                        "lateness": late, "skipped": skipped, "meas_age": age,
+                        "frame": None if m is None else m.frame, "miss": int(bool(bits & Fault.DEADLINE_MISS)),
+                        "fault": int(bits), "solve_time": solve_time, "status": ctrl_status,
+                        "u_req": u_req, "u_app": applied, "y": None if m is None else m.y})
+                except (StorageError, OSError) as exc:     # disk full, I/O error: stop, earlier rows kept
+                    log.error("%s", exc)
+                    lost.append(exc)
             recorded.append(True)
             self.seq += 1
 
@@ -327,6 +341,11 @@ class ControlLoop:
             run.lateness.append(late)
             run.solve_times.append(solve_time)
             record(fault)
+            if lost:
+                stopping |= Fault.STORAGE_ERROR
+                fault |= Fault.STORAGE_ERROR
+                run.counts["STORAGE_ERROR"] += 1
+                message = f"stopped by STORAGE_ERROR at tick {k}: {lost[0]}"
         except KeyboardInterrupt:
             if not recorded:                  # the command may have reached the device: keep its row
                 record(fault | Fault.INTERRUPTED)
@@ -367,6 +386,7 @@ class ControlLoop:
             if self.settings.watchdog_thread:
                 self.watchdog.start()
             t0, k = self.clock.now(), 0
+            self._clocks.reset()
             while k < n_ticks:
                 k, stopping, message, fault, m, applied, skipped = self._tick(k, t0, run, message)
                 if on_tick is not None:

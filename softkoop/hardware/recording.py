@@ -23,6 +23,7 @@ import json
 import logging
 import os
 import sqlite3
+import stat
 import time
 from importlib import metadata as _md
 from pathlib import Path
@@ -31,9 +32,13 @@ import numpy as np
 
 from .._validation import check_int
 from ..data.trajectory import Trajectory
+from .config import ConfigError
+from .interfaces import HardwareFault
+from .locks import lock_open_file, release
 from .safety import Fault
 
-__all__ = ["Recorder", "read_recording", "read_sidecar", "to_trajectories", "sidecar_path", "export_recording"]
+__all__ = ["Recorder", "StorageError", "read_recording", "read_sidecar", "to_trajectories", "sidecar_path",
+           "export_recording"]
 
 log = logging.getLogger(__name__)
 
@@ -58,6 +63,38 @@ def _check_db_path(path) -> Path:
     return p
 
 
+class StorageError(HardwareFault):
+    """A tick could not be recorded (disk full, I/O error): the loop stops with ``STORAGE_ERROR``."""
+
+
+def _hold(path: Path) -> int:
+    """Open (or create) the database file ``path`` and lock it for this writer; returns the descriptor.
+
+    Raises
+    ------
+    ResourceBusy
+        Another writer (process or object) holds the recording.
+    ConfigError
+        ``path`` is a symbolic link or not a regular file.
+    """
+    flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0) | getattr(os, "O_NOFOLLOW", 0)
+    try:
+        fd = os.open(path, flags, 0o644)
+    except OSError as exc:
+        if path.is_symlink() or path.exists():
+            raise ConfigError(f"path: expected a regular file or a new path for the recording, received "
+                              f"{str(path)!r} ({exc.strerror})") from exc
+        raise
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise ConfigError(f"path: expected a regular file or a new path for the recording, received {str(path)!r}")
+        lock_open_file(fd, f"path: the recording {str(path)!r}")
+    except BaseException:
+        release(fd)
+        raise
+    return fd
+
+
 def _version() -> str:
     try:
         return _md.version("softkoop")
@@ -80,12 +117,19 @@ class Recorder:
     synchronous : {"NORMAL", "FULL"}, default "NORMAL"
     overwrite : bool, default False
 
+    The writer holds a lock on the database file from before it replaces anything until
+    :meth:`close`: a second writer (another process, or another ``Recorder`` of this one) gets
+    :class:`~softkoop.hardware.locks.ResourceBusy` and never deletes or truncates the file, even with
+    ``overwrite``. :meth:`append` raises :class:`StorageError` when the disk is full or fails.
+
     Raises
     ------
     ValueError
         For a path ending in ``.json`` (the sidecar's name) or a bad ``synchronous``.
     FileExistsError
         If ``path`` exists and ``overwrite`` is False.
+    ResourceBusy
+        If another writer holds ``path`` (a :class:`~softkoop.hardware.config.ConfigError`).
     """
 
     def __init__(self, path, n_inputs: int, n_outputs: int, metadata: dict | None = None,
@@ -97,13 +141,23 @@ class Recorder:
             raise ValueError(f"synchronous: expected 'NORMAL' or 'FULL', received {synchronous!r}")
         if self.path.exists() and not overwrite:
             raise FileExistsError(f"path: {self.path} exists; pass overwrite=True to replace it")
-        for p in (self.path, Path(str(self.path) + "-wal"), Path(str(self.path) + "-shm"), sidecar_path(self.path)):
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._lock_fd, self._db = _hold(self.path), None   # locked before anything is replaced
+        try:
+            self._create(metadata or {}, synchronous)
+        except BaseException:
+            self.close()
+            raise
+        self.rows_written = 0
+
+    def _create(self, metadata: dict, synchronous: str) -> None:
+        os.ftruncate(self._lock_fd, 0)           # the old recording (overwrite) goes only under our lock
+        for p in (Path(str(self.path) + "-wal"), Path(str(self.path) + "-shm"), sidecar_path(self.path)):
             if p.exists():
                 p.unlink()
         self.columns = [c for c, _ in _SCALARS] + [f"u_req_{i}" for i in range(self.n_inputs)] \
             + [f"u_app_{i}" for i in range(self.n_inputs)] + [f"y_{j}" for j in range(self.n_outputs)]
         types = [t for _, t in _SCALARS] + ["REAL"] * (2 * self.n_inputs + self.n_outputs)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         self._db = sqlite3.connect(str(self.path), isolation_level=None, check_same_thread=False)
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute(f"PRAGMA synchronous={synchronous}")
@@ -111,11 +165,10 @@ class Recorder:
         self._insert = f"INSERT INTO ticks VALUES ({', '.join('?' * len(self.columns))})"
         side = {"format": "softkoop.hardware.recording/1", "softkoop_version": _version(),
                 "created_wall": time.time(), "n_inputs": self.n_inputs, "n_outputs": self.n_outputs,
-                "columns": self.columns, "metadata": metadata or {}}
+                "columns": self.columns, "metadata": metadata}
         tmp = Path(str(sidecar_path(self.path)) + ".tmp")
         tmp.write_text(json.dumps(side, indent=1, default=str))
         os.replace(tmp, sidecar_path(self.path))
-        self.rows_written = 0
 
     def append(self, row: dict) -> None:
         """Commit one tick. ``row`` has the scalar columns plus ``u_req (m,)``, ``u_app (m,)``, ``y (n,)``."""
@@ -130,7 +183,11 @@ class Recorder:
         for i, v in enumerate(vals):
             if isinstance(v, (np.integer, np.floating, np.bool_)):
                 vals[i] = v.item()
-        self._db.execute(self._insert, vals)
+        try:
+            self._db.execute(self._insert, vals)
+        except (sqlite3.Error, OSError) as exc:
+            raise StorageError(f"recording {self.path}: tick {row.get('seq')} could not be written ({exc}); "
+                               f"the {self.rows_written} rows before it are kept") from exc
         self.rows_written += 1
 
     def close(self) -> None:
@@ -142,6 +199,8 @@ class Recorder:
                 log.warning("%s: checkpoint on close failed (%s)", self.path, exc)
             self._db.close()
             self._db = None
+        release(self._lock_fd)                   # after the database: the writer's lock lasts its whole life
+        self._lock_fd = None
 
     def __enter__(self) -> "Recorder":
         return self

@@ -12,11 +12,12 @@ Keys (all optional except where a kind needs them): ``plant`` (class name in
 :mod:`softkoop.systems`), ``plant_kwargs`` (table), ``channels``, ``full_scale_kpa`` (140),
 ``v_max`` (10: the host's limit, V), ``full_scale`` (hardware only: the device's volts at 65535
 counts, 10 unless its firmware documents another; ``v_max`` above it is refused), ``port`` (a
-device path; pyserial URLs only with ``allow_url = true``), ``baudrate``, ``ack_timeout`` (s; 0.02 on hardware, 0.05 emulated),
-``write_timeout`` (s; 0.05 on hardware, 0.5 emulated), ``clock`` ("real" or "fake", sim only),
-``frame_rate`` (emulated, default 120), ``natnet_version`` (emulated, e.g. [4, 1]), ``faults`` (table of
-:class:`FaultSpec` fields, sim only), ``seed`` (sim), ``reset_kwargs`` (table), and a ``[source]``
-table for hardware: ``kind = "natnet"`` (``server``, ``command_port``, ``data_port``,
+device path; pyserial URLs only with ``allow_url = true``), ``baudrate``, ``ack_timeout`` (s; 0.02
+on hardware, 0.05 emulated), ``write_timeout`` (s; 0.05 on hardware, 0.5 emulated), ``clock``
+("real" or "fake", sim only), ``frame_rate`` (emulated, default 120), ``natnet_version`` (emulated,
+e.g. [4, 1]), ``faults`` (table of :class:`FaultSpec` fields, sim only), ``seed`` (sim),
+``reset_kwargs`` (table), and a ``[source]`` table for hardware: ``kind = "natnet"`` (``server``,
+``command_port``, ``data_port``,
 ``rigid_body_id``, ``components``, ``scale``, ``workspace``, ``max_frame_jump``) or ``kind = "udp"``
 (``port``, ``n_outputs``, ``sender``, ``workspace``) or ``kind = "zmq"`` (``endpoint``,
 ``n_outputs``). Unknown keys are refused by name; a plant is checked against

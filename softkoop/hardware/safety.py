@@ -40,6 +40,8 @@ class Fault(enum.IntFlag):
     TOO_MANY_ERRORS = 32768   # max_consecutive_errors ticks in a row with a controller/command/staleness error
     ACK_MISMATCH = 65536      # the device acknowledged a value differing from the command beyond the tolerance
     LOOP_ERROR = 131072       # an unexpected exception ended the loop (recorder, callback, driver)
+    CLOCK_JUMP = 262144       # the loop's clock or the wall clock jumped by more than max_clock_jump periods
+    STORAGE_ERROR = 524288    # a tick could not be recorded (disk full, I/O error): stopped, earlier rows kept
 
 
 @dataclass(frozen=True)

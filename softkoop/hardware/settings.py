@@ -58,6 +58,11 @@ class LoopSettings:
         Largest increase of any command per tick, V.
     horizon : int, optional
         Reference window length (default ``controller.horizon``).
+    max_clock_jump : float, default 3.0
+        Between two ticks the loop's clock and the wall clock may disagree by this many periods
+        (beyond the uncertainty of reading them) before the loop stops with ``CLOCK_JUMP``: a clock
+        stepped by NTP or by hand, a suspended host, a broken clock. A late wake-up moves both
+        clocks alike and stays a deadline miss.
     """
 
     miss_tolerance: float = 0.5
@@ -74,12 +79,13 @@ class LoopSettings:
     watchdog_thread: bool = True
     max_slew: float | None = None
     horizon: int | None = None
+    max_clock_jump: float = 3.0
 
     def __post_init__(self) -> None:
         for name in ("max_consecutive_misses", "max_bad_measurements", "max_missing_acks", "max_consecutive_errors"):
             check_int(f"settings.{name}", getattr(self, name), 1)
         for name in ("miss_tolerance", "max_age", "solve_budget", "heartbeat_timeout", "startup_timeout",
-                     "ack_tolerance"):
+                     "ack_tolerance", "max_clock_jump"):
             check_positive(f"settings.{name}", getattr(self, name))
         for name in ("threaded_controller", "watchdog_thread"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
