@@ -7,6 +7,7 @@ import sqlite3
 import subprocess
 import sys
 import textwrap
+import time
 
 import numpy as np
 import pytest
@@ -271,3 +272,72 @@ def test_a_clock_within_the_tolerance_and_late_wakeups_are_not_jumps():
     with loop:
         report = loop.run(n_ticks=60, on_tick=on_tick)
     assert report.status is LoopStatus.COMPLETED and report.deadline_misses == 1 and report.skipped_periods == 8
+
+
+# -- 3: pose-source restarts --------------------------------------------------------------------------------------
+SERVER = ("127.0.0.1", 1511)
+
+
+def stream(src, frames, t0, dt=0.01, address=SERVER, y=0.1):
+    from softkoop.hardware.udp_source import encode_pose
+
+    for i, f in enumerate(frames):
+        src.handle(encode_pose(f, t0 + i * dt, [y, 0.0]), t0 + i * dt, address)
+
+
+def test_frames_far_ahead_never_take_over_a_live_stream():
+    src = UdpPoseSource(2, sender=SERVER)
+    stream(src, range(1, 11), 0.0)
+    stream(src, range(5000, 5010), 0.101, dt=0.001, y=9.0)           # ten "restart" frames, same address
+    stream(src, range(11, 111), 0.2)                                  # the real server streams on
+    assert src.latest().frame == 110 and np.allclose(src.latest().y, [0.1, 0.0])
+    assert src.stats["restarts"] == 0 and src.stats["restarts_refused"] == 10 and src.stats["accepted"] == 110
+
+
+def test_a_real_restart_is_accepted_after_silence_and_consecutive_frames():
+    src = UdpPoseSource(2, sender=SERVER[0], restart_silence=0.5, restart_frames=3)
+    stream(src, range(5000, 5010), 0.0)
+    stream(src, [1, 2], 1.0)                                          # two frames: not yet
+    assert src.latest().frame == 5009
+    stream(src, [3], 1.02, address=("127.0.0.1", 40000))              # the restarted sender's new port
+    assert src.latest().frame == 3 and src.stats["restarts"] == 1
+    stream(src, range(4, 8), 1.03)
+    assert src.latest().frame == 7
+
+
+def test_a_udp_source_needs_a_sender_unless_it_listens_on_loopback(caplog):
+    with pytest.raises(ValueError, match=r"sender: a UdpPoseSource listening on '0.0.0.0' needs the tracker's"):
+        UdpPoseSource(2, host="0.0.0.0")
+    with caplog.at_level(logging.WARNING):
+        UdpPoseSource(2)
+    assert "without a sender: any local process can send poses" in caplog.text
+    assert UdpPoseSource(2, host="0.0.0.0", sender="192.0.2.7").sender == ("192.0.2.7", None)
+
+
+@pytest.mark.timeout(30)
+def test_another_local_process_on_the_data_port_cannot_restart_the_natnet_stream():
+    import socket
+
+    from softkoop.hardware import FakeNatNetServer, NatNetSource
+    from softkoop.hardware.fake_natnet import encode_frame
+
+    attacker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    attacker.bind(("127.0.0.1", 0))                                   # the data port nobody else bound
+    with FakeNatNetServer(version=(3, 0)) as srv:
+        src = NatNetSource(command_port=srv.command_port, data_port=attacker.getsockname()[1])
+        with src:
+            for f in range(1, 6):
+                srv.send_frame(f, {1: [0.1, 0.0, 0.0]})
+            deadline = time.monotonic() + 5
+            while (src.latest() is None or src.latest().frame < 5) and time.monotonic() < deadline:
+                time.sleep(0.005)
+            for f in (100_000, 100_001, 100_002):
+                attacker.sendto(encode_frame(f, {1: [9.0, 9.0, 9.0]}, (3, 0)), src._sock.getsockname())
+            for f in range(6, 106):
+                srv.send_frame(f, {1: [0.2, 0.0, 0.0]})
+                time.sleep(0.001)
+            while src.latest().frame < 105 and time.monotonic() < deadline + 5:
+                time.sleep(0.005)
+        attacker.close()
+    assert src.latest().frame == 105 and np.allclose(src.latest().y, [0.2, 0.0, 0.0])
+    assert src.stats["restarts"] == 0 and src.stats["restarts_refused"] == 3

@@ -105,7 +105,9 @@ class NatNetSource(DatagramPoseSource):
         port only.
     **guards
         ``workspace`` (default +-10 m, after ``scale``), ``max_frame_jump``, ``restart_gap``,
-        ``packet_budget`` of :class:`~softkoop.hardware.stream.DatagramPoseSource`.
+        ``restart_silence``, ``restart_frames``, ``packet_budget`` of
+        :class:`~softkoop.hardware.stream.DatagramPoseSource` (a restart is accepted from the
+        server's address and ports only, after the old stream fell silent).
     """
 
     def __init__(self, server: str = "127.0.0.1", command_port: int = 1510, rigid_body_id: int = 1,

@@ -11,9 +11,11 @@ hands them to ``_decode`` (a subclass's parser, returning ``(frame, device_time,
   NatNet parser also checks the budget while it reads, so it cannot be kept busy;
 - a frame number not newer than the last one kept is dropped (``repeated``, ``out_of_order``);
   one that jumps more than ``max_frame_jump`` ahead (or ``restart_gap`` back) is a possible source
-  reset: it is dropped (``jumps``) and the sequence is restarted from it only when the next packet
-  continues it (``restarts``), so a single corrupt or spoofed frame number never becomes the new
-  high-water mark;
+  restart: it is dropped (``jumps``), and the sequence restarts from such frames (``restarts``)
+  only when they come from the configured sender, the old stream has been silent for
+  ``restart_silence`` s and the new one has sent ``restart_frames`` consecutive frame numbers, so
+  neither a corrupt frame number nor another process's packets take the stream over while the
+  real source is streaming;
 - a pose outside the ``workspace`` box, non-finite, or flagged untracked is kept but invalid
   (``invalid``; ``outside`` counts the first reason).
 
@@ -101,22 +103,31 @@ class DatagramPoseSource:
         Accept datagrams only from this host (and port); ``None`` accepts any.
     packet_budget : float, default 0.02
         Longest time one packet may take to decode, s; a slower one is dropped.
+    restart_silence : float, default 0.5
+        A source restart is accepted only when no frame of the old stream was kept for this long,
+        s (on ``clock``).
+    restart_frames : int, default 3
+        ... and the new stream has sent this many consecutive frame numbers.
 
     Attributes
     ----------
     stats : collections.Counter
         ``packets``, ``accepted``, ``malformed``, ``parser_errors``, ``over_budget``, ``foreign``,
-        ``repeated``, ``out_of_order``, ``gap_frames``, ``jumps``, ``restarts``, ``invalid``,
-        ``outside``, ``ignored``.
+        ``repeated``, ``out_of_order``, ``gap_frames``, ``jumps``, ``restarts``,
+        ``restarts_refused`` (jump frames that arrived while the old stream was still live),
+        ``invalid``, ``outside``, ``ignored``.
     decode_times : collections.deque
         Decode time of the last 1000 packets, s (for benchmarks; never asserted on).
     """
 
     def __init__(self, n_outputs: int, clock=None, restart_gap: int = 1000, max_frame_jump: int = 100,
-                 workspace=DEFAULT_WORKSPACE, sender=None, packet_budget: float = 0.02):
+                 workspace=DEFAULT_WORKSPACE, sender=None, packet_budget: float = 0.02,
+                 restart_silence: float = 0.5, restart_frames: int = 3):
         self.n_outputs = check_int("n_outputs", n_outputs, 1)
         self.restart_gap = check_int("restart_gap", restart_gap, 1)
         self.max_frame_jump = check_int("max_frame_jump", max_frame_jump, 1)
+        self.restart_silence = check_positive("restart_silence", restart_silence)
+        self.restart_frames = check_int("restart_frames", restart_frames, 2)
         self.workspace = _workspace(workspace, self.n_outputs)
         self.sender = _sender(sender)
         self.packet_budget = check_positive("packet_budget", packet_budget)
@@ -125,7 +136,7 @@ class DatagramPoseSource:
         self.decode_times: deque = deque(maxlen=1000)
         self._latest: Measurement | None = None
         self._last_frame: int | None = None
-        self._candidate: int | None = None
+        self._candidate: tuple[int, int] | None = None      # (last frame, count) of a possible new stream
         self._sock: socket.socket | None = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -218,7 +229,7 @@ class DatagramPoseSource:
             self.stats["malformed"] += 1
             return None
         with self._lock:
-            if not self._in_order(frame):
+            if not self._in_order(frame, float(receive_time)):
                 return None
             valid = bool(valid) and bool(np.all(np.isfinite(y)))
             if valid and self.workspace is not None and not np.all((y >= self.workspace[0]) & (y <= self.workspace[1])):
@@ -231,8 +242,8 @@ class DatagramPoseSource:
             self._latest = Measurement(int(frame), float(device_time), float(receive_time), y, valid)
             return self._latest
 
-    def _in_order(self, frame: int) -> bool:
-        """Frame-order guard (under the lock); counts what it drops."""
+    def _in_order(self, frame: int, receive_time: float) -> bool:
+        """Frame-order guard (under the lock; the sender was checked before); counts what it drops."""
         last = self._last_frame
         if last is None:
             return True
@@ -241,11 +252,15 @@ class DatagramPoseSource:
             return False
         if frame > last + self.max_frame_jump or frame < last - self.restart_gap:
             cand = self._candidate
-            if cand is not None and 0 < frame - cand <= self.max_frame_jump:
-                self.stats["restarts"] += 1       # two frames agree: the source really was reset
+            count = cand[1] + 1 if cand is not None and frame == cand[0] + 1 else 1
+            self._candidate = (frame, count)
+            silent = receive_time - self._latest.receive_time >= self.restart_silence
+            if count >= self.restart_frames and silent:
+                self.stats["restarts"] += 1       # the old stream is gone and the new one is consistent
                 return True
-            self.stats["jumps"] += 1              # one frame alone never moves the high-water mark
-            self._candidate = frame
+            self.stats["jumps"] += 1              # never moves the high-water mark on its own
+            if not silent:
+                self.stats["restarts_refused"] += 1
             return False
         if frame < last:
             self.stats["out_of_order"] += 1

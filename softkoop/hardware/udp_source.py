@@ -12,6 +12,8 @@ gaps counted, poses outside the workspace invalid).
 """
 from __future__ import annotations
 
+import ipaddress
+import logging
 import socket
 import struct
 
@@ -20,6 +22,8 @@ import numpy as np
 from .stream import DatagramPoseSource, MalformedPacket
 
 __all__ = ["MAGIC", "encode_pose", "decode_pose", "UdpPoseSource", "ZmqPoseSource"]
+
+log = logging.getLogger(__name__)
 
 MAGIC = b"SKP1"
 _HEAD = struct.Struct("<4sIdBB")
@@ -44,9 +48,11 @@ class UdpPoseSource(DatagramPoseSource):
     clock : Clock, optional
         Receive time stamps (the loop's clock).
     sender : str or (str, int), optional
-        Accept datagrams only from this host (and port); default any (set it on a shared network).
+        Accept datagrams only from this host (and port). Required unless ``host`` is a loopback
+        address; without it (loopback only) any local process can send poses, and a warning says so.
     **guards
-        ``workspace``, ``max_frame_jump``, ``restart_gap``, ``packet_budget`` of
+        ``workspace``, ``max_frame_jump``, ``restart_gap``, ``restart_silence``, ``restart_frames``,
+        ``packet_budget`` of
         :class:`~softkoop.hardware.stream.DatagramPoseSource`.
     """
 
@@ -54,6 +60,17 @@ class UdpPoseSource(DatagramPoseSource):
                  **guards):
         super().__init__(n_outputs, clock, sender=sender, **guards)
         self.host, self._port = host, int(port)
+        if sender is None:
+            try:
+                loopback = ipaddress.ip_address(socket.gethostbyname(str(host))).is_loopback
+            except (OSError, ValueError) as exc:
+                raise ValueError(f"host: cannot resolve {host!r}: {exc}") from exc
+            if not loopback:
+                raise ValueError(f"sender: a UdpPoseSource listening on {host!r} needs the tracker's address "
+                                 "(sender = 'host' or ('host', port)), received None; only a loopback host may "
+                                 "go without one")
+            log.warning("UdpPoseSource on %s without a sender: any local process can send poses; set sender "
+                        "to the tracker's address", host)
 
     @property
     def port(self) -> int:
@@ -81,7 +98,8 @@ class ZmqPoseSource(DatagramPoseSource):
     clock : Clock, optional
         Receive time stamps (the loop's clock).
     **guards
-        ``workspace``, ``max_frame_jump``, ``restart_gap``, ``packet_budget`` of
+        ``workspace``, ``max_frame_jump``, ``restart_gap``, ``restart_silence``, ``restart_frames``,
+        ``packet_budget`` of
         :class:`~softkoop.hardware.stream.DatagramPoseSource` (the publisher is the ``endpoint``).
     """
 
