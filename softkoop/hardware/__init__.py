@@ -7,21 +7,24 @@
   :class:`UdpPoseSource` / :class:`ZmqPoseSource` for other trackers (a webcam laser-dot tracker, a PhaseSpace bridge).
 - Simulation: :class:`SimRig` (a plant behind both interfaces, with a fault injector) and
   :class:`PlantEmulator` (a plant between the fake firmware and the fake NatNet server).
-- The fixed-rate :class:`ControlLoop` with its :class:`SafetyFilter` and :class:`Watchdog`;
-  crash-safe recording (:class:`Recorder`, :func:`to_trajectories`, :func:`export_recording`);
+- The fixed-rate :class:`ControlLoop` with its :class:`SafetyFilter`, :class:`Watchdog` and clock
+  check (:class:`ClockGuard`); crash-safe recording (:class:`Recorder`, :func:`to_trajectories`,
+  :func:`export_recording`; a full disk is a :class:`StorageError`); one owner per serial port and
+  per recording (:mod:`.locks`: a second one gets :class:`ResourceBusy`);
   :class:`Playback` for data collection; rigs from configuration (:func:`build_rig`, checked by
   :mod:`.config`); staged faults (:class:`FaultSchedule`); recordings to models (:mod:`.workflow`,
   behind ``softkoop fit`` / ``softkoop evaluate``).
 """
-from .clock import FakeClock, MonotonicClock
+from .clock import ClockGuard, FakeClock, MonotonicClock
 from .fake_firmware import FakeFirmware
 from .fake_natnet import FakeNatNetServer
 from .faults import FaultEvent, FaultSchedule, SlowController
 from .interfaces import Ack, Clock, HardwareFault, Measurement, PoseSource, PressureCalibration, PressureOutput
+from .locks import ResourceBusy
 from .loop import ControlLoop, LoopReport, LoopSettings, LoopStatus
 from .natnet_source import NatNetSource
 from .playback import Playback
-from .recording import Recorder, export_recording, read_recording, read_sidecar, to_trajectories
+from .recording import Recorder, StorageError, export_recording, read_recording, read_sidecar, to_trajectories
 from .rigs import Rig, build_rig
 from .safety import Fault, SafetyFilter, SafetyResult
 from .serial_regulator import SerialRegulator
@@ -29,9 +32,10 @@ from .simrig import FaultSpec, PlantEmulator, SimRig
 from .udp_source import UdpPoseSource, ZmqPoseSource, encode_pose
 from .watchdog import Watchdog
 
-__all__ = ["FakeClock", "MonotonicClock", "FakeFirmware", "FakeNatNetServer", "FaultEvent", "FaultSchedule",
-           "SlowController", "Ack", "Clock", "HardwareFault", "Measurement", "PoseSource", "PressureCalibration",
-           "PressureOutput", "ControlLoop", "LoopReport", "LoopSettings", "LoopStatus", "NatNetSource", "Playback",
-           "Recorder", "export_recording", "read_recording", "read_sidecar", "to_trajectories", "Rig", "build_rig",
-           "Fault", "SafetyFilter", "SafetyResult", "SerialRegulator", "FaultSpec", "PlantEmulator", "SimRig",
-           "UdpPoseSource", "ZmqPoseSource", "encode_pose", "Watchdog"]
+__all__ = ["ClockGuard", "FakeClock", "MonotonicClock", "FakeFirmware", "FakeNatNetServer", "FaultEvent",
+           "FaultSchedule", "SlowController", "Ack", "Clock", "HardwareFault", "Measurement", "PoseSource",
+           "PressureCalibration", "PressureOutput", "ResourceBusy", "ControlLoop", "LoopReport", "LoopSettings",
+           "LoopStatus", "NatNetSource", "Playback", "Recorder", "StorageError", "export_recording", "read_recording",
+           "read_sidecar", "to_trajectories", "Rig", "build_rig", "Fault", "SafetyFilter", "SafetyResult",
+           "SerialRegulator", "FaultSpec", "PlantEmulator", "SimRig", "UdpPoseSource", "ZmqPoseSource", "encode_pose",
+           "Watchdog"]
