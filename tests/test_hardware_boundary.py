@@ -129,6 +129,7 @@ def test_a_second_process_on_the_same_serial_port_exits_64_and_names_it(tmp_path
     assert f"port: {fw.port} is in use by another owner (pid {holder.pid}" in second.stderr
     assert "Traceback" not in second.stderr
     assert not [f for _, kind, _, f in fw.received if kind == "set"]   # the second process never sent a command
+    assert not (tmp_path / "second.sqlite").exists()                  # refused before its output was touched
 
 
 # -- 2: one writer per recording --------------------------------------------------------------------------------------
@@ -232,6 +233,22 @@ def test_collect_on_a_full_disk_exits_2_with_a_named_fault_and_no_traceback(tmp_
         assert main(["collect", str(cfg), "--no-progress"]) == EXIT_FAULT
     assert "stopped by STORAGE_ERROR at tick 10" in caplog.text and "database or disk is full" in caplog.text
     assert read_recording(tmp_path / "c.sqlite")["seq"].size == 10
+
+
+def test_a_full_disk_when_the_recording_is_created_is_a_storage_error(tmp_path, monkeypatch):
+    import softkoop.hardware.recording as recording
+    from softkoop.hardware import HardwareFault, StorageError
+
+    def full(*args, **kwargs):
+        raise sqlite3.OperationalError("database or disk is full")
+
+    monkeypatch.setattr(recording.sqlite3, "connect", full)
+    with pytest.raises(StorageError, match=r"new.sqlite: cannot be created \(database or disk is full\)"):
+        Recorder(tmp_path / "new.sqlite", 2, 2)
+    assert issubclass(StorageError, HardwareFault)                     # the CLI's exit 2
+    monkeypatch.undo()
+    with Recorder(tmp_path / "new.sqlite", 2, 2, overwrite=True) as rec:  # the lock was released
+        rec.append(row(0))
 
 
 # -- 10: clock jumps ----------------------------------------------------------------------------------------------

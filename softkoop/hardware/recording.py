@@ -64,7 +64,8 @@ def _check_db_path(path) -> Path:
 
 
 class StorageError(HardwareFault):
-    """A tick could not be recorded (disk full, I/O error): the loop stops with ``STORAGE_ERROR``."""
+    """A recording could not be created or a tick not recorded (disk full, I/O error); the loop stops
+    with ``STORAGE_ERROR``, the CLI exits 2."""
 
 
 def _hold(path: Path) -> int:
@@ -130,6 +131,8 @@ class Recorder:
         If ``path`` exists and ``overwrite`` is False.
     ResourceBusy
         If another writer holds ``path`` (a :class:`~softkoop.hardware.config.ConfigError`).
+    StorageError
+        If the database or its sidecar cannot be created (disk full, I/O error).
     """
 
     def __init__(self, path, n_inputs: int, n_outputs: int, metadata: dict | None = None,
@@ -145,6 +148,9 @@ class Recorder:
         self._lock_fd, self._db = _hold(self.path), None   # locked before anything is replaced
         try:
             self._create(metadata or {}, synchronous)
+        except (sqlite3.Error, OSError) as exc:  # a full disk or an I/O error before the first row
+            self.close()
+            raise StorageError(f"recording {self.path}: cannot be created ({exc})") from exc
         except BaseException:
             self.close()
             raise

@@ -38,6 +38,7 @@ from .config import ConfigError, boolean, number, string
 from .fake_firmware import FakeFirmware
 from .fake_natnet import FakeNatNetServer
 from .interfaces import PressureCalibration
+from .locks import acquire_port_lock, release
 from .natnet_source import NatNetSource
 from .serial_regulator import SerialRegulator, check_encodable
 from .simrig import FaultSpec, PlantEmulator, SimRig
@@ -199,6 +200,8 @@ def build_rig(config: dict, plant=None) -> Rig:
                               ack_timeout=check_positive("rig.ack_timeout", cfg.get("ack_timeout", 0.02)),
                               write_timeout=check_positive("rig.write_timeout", cfg.get("write_timeout", 0.05)),
                               full_scale=full, allow_url=allow_url)
+        if "://" not in port:           # a port another owner holds is refused now, before any output is touched
+            release(acquire_port_lock(port))
         src_cfg = dict(config.get("source", {}))
         skind = src_cfg.get("kind", "natnet")
         if skind not in SOURCE_KEYS:
