@@ -35,6 +35,7 @@ def test_with_v_max_5_the_device_never_holds_more_than_5_volts():
     with FakeFirmware(2) as fw:
         rig = build_rig(hardware_cfg(fw.port, v_max=5.0))
         assert rig.calibration.v_max.tolist() == [5.0, 5.0] and rig.output.full_scale == FULL_SCALE
+        assert np.allclose(rig.calibration.to_kpa(np.full(2, 5.0)), 70.0)  # half the regulators' 140 kPa span
         with rig.output as reg:
             for seq, v in enumerate((1.0, 2.5, 5.0)):
                 ack = reg.write(np.full(2, v), seq)

@@ -9,10 +9,11 @@ Three kinds of rig::
     kind = "hardware"    # SerialRegulator on `port` + a NatNet or UDP pose source
 
 Keys (all optional except where a kind needs them): ``plant`` (class name in
-:mod:`softkoop.systems`), ``plant_kwargs`` (table), ``channels``, ``full_scale_kpa`` (140),
-``v_max`` (10: the host's limit, V), ``full_scale`` (hardware only: the device's volts at 65535
-counts, 10 unless its firmware documents another; ``v_max`` above it is refused), ``port`` (a
-device path; pyserial URLs only with ``allow_url = true``), ``baudrate``, ``ack_timeout`` (s; 0.02
+:mod:`softkoop.systems`), ``plant_kwargs`` (table), ``channels``, ``full_scale_kpa`` (140 kPa at
+the device's full-scale command; at ``v_max`` on a sim rig), ``v_max`` (10: the host's limit, V),
+``full_scale`` (hardware only: the device's volts at 65535 counts, 10 unless its firmware documents
+another; ``v_max`` above it is refused), ``port`` (a device path; pyserial URLs only with
+``allow_url = true``), ``baudrate``, ``ack_timeout`` (s; 0.02
 on hardware, 0.05 emulated), ``write_timeout`` (s; 0.05 on hardware, 0.5 emulated), ``clock``
 ("real" or "fake", sim only), ``frame_rate`` (emulated, default 120), ``natnet_version`` (emulated,
 e.g. [4, 1]), ``faults`` (table of :class:`FaultSpec` fields, sim only), ``seed`` (sim),
@@ -120,15 +121,21 @@ def build_plant(name: str, kwargs: dict | None = None):
     return check_plant(plant, f"rig.plant ({name})")
 
 
-def _calibration(cfg: dict, m: int, plant=None) -> PressureCalibration:
-    """Enfield channels from the config; a simulated plant's ``u_bounds`` unless ``v_max`` is given."""
+def _calibration(cfg: dict, m: int, plant=None, span: float | None = None) -> PressureCalibration:
+    """Enfield channels from the config; a simulated plant's ``u_bounds`` unless ``v_max`` is given.
+
+    ``full_scale_kpa`` is the regulators' pressure at a command of ``span`` V (the device's full
+    scale on emulated and hardware rigs), so that a lower host limit ``v_max`` lowers the limit, not
+    the kPa per volt; a sim rig has no device and maps ``v_max`` to ``full_scale_kpa``.
+    """
     m = check_int("rig.channels", cfg.get("channels", m), 1)
     full = check_positive("rig.full_scale_kpa", cfg.get("full_scale_kpa", 140.0))
     v_max = check_positive("rig.v_max", cfg.get("v_max", 10.0))
+    per_volt = full / (v_max if span is None else span)
     if plant is not None and "v_max" not in cfg:
         lo, hi = (np.asarray(b, float) for b in plant.u_bounds)
-        return PressureCalibration(lo, hi, np.full(lo.size, full / v_max))
-    return PressureCalibration.enfield(m, full, v_max)
+        return PressureCalibration(lo, hi, np.full(lo.size, per_volt))
+    return PressureCalibration(np.zeros(m), np.full(m, v_max), np.full(m, per_volt))
 
 
 def _device_scale(cfg: dict, kind: str) -> float:
@@ -173,7 +180,8 @@ def build_rig(config: dict, plant=None) -> Rig:
         return Rig(sim.output, sim.source, clock, cal, plant, loop_defaults=defaults)
     clock = MonotonicClock()
     if kind == "emulated":
-        cal = check_encodable(_calibration(cfg, plant.n_inputs, plant), _device_scale(cfg, kind))
+        full = _device_scale(cfg, kind)
+        cal = check_encodable(_calibration(cfg, plant.n_inputs, plant, full), full)
         rig = Rig(None, None, clock, cal, plant, loop_defaults=dict(EMULATED_LOOP_DEFAULTS))
         rig.firmware = rig._stack.enter_context(FakeFirmware(cal.n_channels))
         rig.server = rig._stack.enter_context(FakeNatNetServer(tuple(cfg.get("natnet_version", (4, 1)))))
@@ -191,7 +199,7 @@ def build_rig(config: dict, plant=None) -> Rig:
         if "port" not in cfg:
             raise ValueError("rig.port: a 'hardware' rig needs the regulator's serial port, received none")
         full = _device_scale(cfg, kind)
-        cal = check_encodable(_calibration(cfg, cfg.get("channels", 3)), full)
+        cal = check_encodable(_calibration(cfg, cfg.get("channels", 3), span=full), full)
         port, allow_url = string("rig.port", cfg["port"]), boolean("rig.allow_url", cfg.get("allow_url", False))
         if "://" in port and not allow_url:
             raise ConfigError(f"rig.port: expected a serial device path (e.g. /dev/ttyACM0), received the URL "
