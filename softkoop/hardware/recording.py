@@ -55,14 +55,6 @@ def sidecar_path(path: str | os.PathLike) -> Path:
     return Path(str(path) + ".json")
 
 
-def _check_db_path(path) -> Path:
-    p = Path(path)
-    if p.suffix.lower() == ".json":
-        raise ValueError(f"path: expected a database path not ending in .json (that name is for sidecars), "
-                         f"received {str(p)!r}")
-    return p
-
-
 class StorageError(HardwareFault):
     """A recording could not be created or a tick not recorded (disk full, I/O error); the loop stops
     with ``STORAGE_ERROR``, the CLI exits 2."""
@@ -94,6 +86,14 @@ def _hold(path: Path) -> int:
         release(fd)
         raise
     return fd
+
+
+def _check_db_path(path) -> Path:
+    p = Path(path)
+    if p.suffix.lower() == ".json":
+        raise ValueError(f"path: expected a database path not ending in .json (that name is for sidecars), "
+                         f"received {str(p)!r}")
+    return p
 
 
 def _version() -> str:
@@ -147,16 +147,15 @@ class Recorder:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._lock_fd, self._db = _hold(self.path), None   # locked before anything is replaced
         try:
-            self._create(metadata or {}, synchronous)
+            self._create(metadata, synchronous)
         except (sqlite3.Error, OSError) as exc:  # a full disk or an I/O error before the first row
             self.close()
             raise StorageError(f"recording {self.path}: cannot be created ({exc})") from exc
         except BaseException:
             self.close()
             raise
-        self.rows_written = 0
 
-    def _create(self, metadata: dict, synchronous: str) -> None:
+    def _create(self, metadata: dict | None, synchronous: str) -> None:
         os.ftruncate(self._lock_fd, 0)           # the old recording (overwrite) goes only under our lock
         for p in (Path(str(self.path) + "-wal"), Path(str(self.path) + "-shm"), sidecar_path(self.path)):
             if p.exists():
@@ -171,10 +170,11 @@ class Recorder:
         self._insert = f"INSERT INTO ticks VALUES ({', '.join('?' * len(self.columns))})"
         side = {"format": "softkoop.hardware.recording/1", "softkoop_version": _version(),
                 "created_wall": time.time(), "n_inputs": self.n_inputs, "n_outputs": self.n_outputs,
-                "columns": self.columns, "metadata": metadata}
+                "columns": self.columns, "metadata": metadata or {}}
         tmp = Path(str(sidecar_path(self.path)) + ".tmp")
         tmp.write_text(json.dumps(side, indent=1, default=str))
         os.replace(tmp, sidecar_path(self.path))
+        self.rows_written = 0
 
     def append(self, row: dict) -> None:
         """Commit one tick. ``row`` has the scalar columns plus ``u_req (m,)``, ``u_app (m,)``, ``y (n,)``."""
