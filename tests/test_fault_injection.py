@@ -230,8 +230,9 @@ def test_row3_a_clean_run_is_completed_without_faults():
 def test_row3_the_cli_exit_status_tells_a_run_with_faults_from_a_clean_one(tmp_path, model_file, monkeypatch,
                                                                            caplog, once):
     import softkoop.cli as cli
+    import softkoop.cli._run as cli_run
 
-    build = cli._controller
+    build = cli_run._controller
 
     def one_bad_answer(c, model, cal):                   # the run's K-MPC, with its 5th answer spoiled
         ctrl = build(c, model, cal)
@@ -247,7 +248,7 @@ def test_row3_the_cli_exit_status_tells_a_run_with_faults_from_a_clean_one(tmp_p
         ctrl.step = spoiled
         return ctrl
 
-    monkeypatch.setattr(cli, "_controller", one_bad_answer)
+    monkeypatch.setattr(cli_run, "_controller", one_bad_answer)
     np.save(tmp_path / "ref.npy", np.zeros((50, 6)))
     cfg = tmp_path / "run.toml"
     cfg.write_text(RUN.format(loop="", model=model_file.as_posix(), ref=(tmp_path / "ref.npy").as_posix(),

@@ -1,0 +1,4 @@
+"""``python -m softkoop.cli``: the same command line as the ``softkoop`` script."""
+from . import main
+
+raise SystemExit(main())

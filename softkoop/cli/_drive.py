@@ -1,0 +1,124 @@
+"""The part of ``collect`` and ``run`` that drives a rig: the ``[loop]`` table (parsed once, before
+the rig is touched), the rig, the control loop and its recording."""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from ..hardware.config import ConfigError, loop_settings
+from ..hardware.settings import LoopSettings
+from ._common import log
+
+__all__ = ["LoopPlan", "loop_plan", "build", "drive"]
+
+
+@dataclass(frozen=True)
+class LoopPlan:
+    """The checked ``[loop]`` table: settings, ``rate`` (Hz, or None: the plant's), ``duration`` (s)
+    and the keys the table gave (they win over a rig's defaults)."""
+
+    settings: LoopSettings
+    rate: float | None
+    duration: float
+    given: frozenset
+
+    def settings_for(self, rig) -> LoopSettings:
+        """The settings with the rig's ``loop_defaults`` for every key the table did not give."""
+        defaults = {k: v for k, v in rig.loop_defaults.items() if k not in self.given}
+        return dataclasses.replace(self.settings, **defaults) if defaults else self.settings
+
+    def rate_for(self, rig) -> float:
+        """The loop rate in Hz: ``loop.rate``, or the simulated plant's ``1 / Ts``."""
+        if self.rate is None:
+            if rig.plant is None:
+                raise ConfigError("loop.rate: expected a rate in Hz for a hardware rig, received none")
+            return 1.0 / rig.plant.Ts
+        return float(self.rate)
+
+
+def loop_plan(config: dict) -> LoopPlan:
+    """Check ``config["loop"]`` once (a :class:`ConfigError` names the key)."""
+    loop = config.get("loop", {})
+    settings, rate, duration = loop_settings(loop)
+    return LoopPlan(settings, rate, duration, frozenset(loop))
+
+
+def build(config: dict):
+    """The rig of ``config["rig"]`` (a bad value is a :class:`ConfigError`)."""
+    from ..hardware.rigs import build_rig
+
+    try:
+        return build_rig(config)
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(str(exc)) from exc
+
+
+def drive(config, plan: LoopPlan, rig, controller, reference, out_path, section, extra):
+    """Run ``controller`` on ``rig`` for ``plan.duration`` s, recording into ``out_path``; the loop report."""
+    from ..hardware import ControlLoop, Recorder
+
+    rate = plan.rate_for(rig)
+    progress = extra.pop("progress", False)
+    meta = {"config": config, "calibration": rig.calibration.as_dict(), "rate": rate, **extra}
+    try:
+        loop = ControlLoop(rate, rig.output, rig.source, controller, None, rig.clock, reference=reference,
+                           settings=plan.settings_for(rig))
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{section}: {exc}") from exc
+    rec = Recorder(out_path, rig.calibration.n_channels, rig.source.n_outputs, meta, overwrite=True)
+    loop.recorder = rec
+    try:
+        with loop:
+            report = loop.run(n_ticks=max(1, int(round(plan.duration * rate))), progress=progress)
+    finally:
+        rec.close()
+    log.info("%s: %d ticks, %d deadline misses, faults %s -> %s", report.status.value, report.ticks,
+             report.deadline_misses, dict(report.faults), out_path)
+    return report
+
+
+def add_arguments(p) -> None:
+    """The options ``collect`` and ``run`` share."""
+    p.add_argument("config", help="TOML configuration file")
+    p.add_argument("--duration", type=float, help="override loop.duration (s)")
+    p.add_argument("--output", help="override the recording path")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing recording")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def command(args, fn) -> int:
+    """``collect`` or ``run`` (``fn``) from the command line; the exit status."""
+    import signal
+
+    from ..hardware import HardwareFault, LoopStatus
+    from ..hardware.config import load_config
+    from ._common import EXIT_COMPLETED_WITH_FAULTS, EXIT_CONFIG, EXIT_FAULT, section_of, signals_as_interrupts
+
+    try:
+        config = load_config(args.config)
+        if args.duration is not None:
+            section_of(config, "loop")["duration"] = args.duration
+        section = section_of(config, args.command)
+        if args.output is not None:
+            section["output"] = args.output
+        if args.overwrite:
+            section["overwrite"] = True
+        with signals_as_interrupts():
+            report = fn(config, progress=not args.no_progress)
+    except ConfigError as exc:
+        log.error("configuration: %s", exc)
+        return EXIT_CONFIG
+    except HardwareFault as exc:
+        log.error("%s", exc)
+        return EXIT_FAULT
+    except KeyboardInterrupt as exc:
+        signum = getattr(exc, "signum", signal.SIGINT)
+        log.error("interrupted (%s): the rig was put in its safe state", signal.Signals(signum).name)
+        return 128 + int(signum)
+    if report.status is LoopStatus.COMPLETED:
+        return 0
+    if report.status is LoopStatus.COMPLETED_WITH_FAULTS:
+        log.warning("%s (exit status %d)", report.message, EXIT_COMPLETED_WITH_FAULTS)
+        return EXIT_COMPLETED_WITH_FAULTS
+    log.error("%s", report.message)
+    return EXIT_FAULT

@@ -1,0 +1,27 @@
+"""``softkoop recording export REC.sqlite``: fold the WAL in, so that the .sqlite file alone is complete."""
+from __future__ import annotations
+
+from ._common import EXIT_CONFIG, log
+
+__all__ = ["add_parser", "main"]
+
+
+def add_parser(sub) -> None:
+    rec = sub.add_parser("recording", help="recording utilities")
+    rsub = rec.add_subparsers(dest="action", required=True)
+    ex = rsub.add_parser("export", help="checkpoint the WAL so that the .sqlite file alone is complete")
+    ex.add_argument("recordings", nargs="+", help="recordings (.sqlite)")
+    ex.add_argument("-o", "--dest", help="write a complete copy here instead (one recording only)")
+
+
+def main(args) -> int:
+    from ..hardware.recording import export_recording
+
+    for path in args.recordings:
+        try:
+            out = export_recording(path, args.dest)
+        except (FileNotFoundError, FileExistsError, ValueError, RuntimeError) as exc:
+            log.error("%s", exc)
+            return EXIT_CONFIG
+        log.info("%s: complete on its own (WAL checkpointed)", out)
+    return 0
