@@ -23,8 +23,10 @@ seed = 0
 """
 
 
-def collect(config: dict, progress: bool = True):
+def collect(config: dict, progress: bool = True, folder=None):
     """Randomized ramp-and-hold data collection into ``config["collect"]["output"]``; returns the loop report.
+
+    ``folder`` is the configuration file's folder (``"module:Class"`` plug-ins are imported from it).
 
     Raises
     ------
@@ -38,7 +40,7 @@ def collect(config: dict, progress: bool = True):
     c = check_section("collect", dict(config.get("collect", {})))
     plan = loop_plan(config)
     out = check_output("collect.output", c.get("output", "collect.sqlite"), c.get("overwrite", False))
-    with build(config) as rig:
+    with build(config, folder) as rig:
         rate = plan.rate_for(rig)
         n = int(round(plan.duration * rate)) + 1
         cal = rig.calibration

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from pathlib import Path
 
 from ..hardware.config import ConfigError, loop_settings
 from ..hardware.settings import LoopSettings
@@ -43,12 +44,12 @@ def loop_plan(config: dict) -> LoopPlan:
     return LoopPlan(settings, rate, duration, frozenset(loop))
 
 
-def build(config: dict):
-    """The rig of ``config["rig"]`` (a bad value is a :class:`ConfigError`)."""
+def build(config: dict, folder=None):
+    """The rig of ``config["rig"]`` (a bad value is a :class:`ConfigError`); plug-ins from ``folder`` first."""
     from ..hardware.rigs import build_rig
 
     try:
-        return build_rig(config)
+        return build_rig(config, folder=folder)
     except (TypeError, ValueError) as exc:
         raise ConfigError(str(exc)) from exc
 
@@ -104,7 +105,7 @@ def command(args, fn) -> int:
         if args.overwrite:
             section["overwrite"] = True
         with signals_as_interrupts():
-            report = fn(config, progress=not args.no_progress)
+            report = fn(config, progress=not args.no_progress, folder=Path(args.config).resolve().parent)
     except ConfigError as exc:
         log.error("configuration: %s", exc)
         return EXIT_CONFIG

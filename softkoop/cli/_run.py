@@ -43,10 +43,12 @@ def _controller(c: dict, model, cal):
     return ctrl
 
 
-def run(config: dict, progress: bool = True):
+def run(config: dict, progress: bool = True, folder=None):
     """A saved model and K-MPC (or K-BMPC, K-NMPC) on the rig, tracking ``config["run"]["reference"]``.
 
     Returns the loop report.
+
+    ``folder`` is the configuration file's folder (``"module:Class"`` plug-ins are imported from it).
 
     Raises
     ------
@@ -66,7 +68,7 @@ def run(config: dict, progress: bool = True):
         model = load_model(c["model"])
     except Exception as exc:
         raise ConfigError(f"run.model: cannot load {c['model']!r}: {exc}") from exc
-    with build(config) as rig:
+    with build(config, folder) as rig:
         ctrl = _controller(c, model, rig.calibration)
         reference = load_reference("run.reference", c["reference"], getattr(ctrl, "n_ref", None))
         return drive(config, plan, rig, ctrl, reference, out, "run",

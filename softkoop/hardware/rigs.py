@@ -8,8 +8,11 @@ Three kinds of rig::
                          # NatNet server fed by a PlantEmulator thread (a dress rehearsal, real time)
     kind = "hardware"    # SerialRegulator on `port` + a NatNet or UDP pose source
 
-Keys (all optional except where a kind needs them): ``plant`` (class name in
-:mod:`softkoop.systems`), ``plant_kwargs`` (table), ``channels``, ``full_scale_kpa`` (140),
+Keys (all optional except where a kind needs them): ``plant`` (a class name of
+:mod:`softkoop.systems`, an installed ``softkoop.plants`` plug-in, or ``"module:Class"`` of your own,
+importable from the configuration file's folder: :mod:`softkoop.hardware.plugins`), ``plant_kwargs`` (table),
+``output`` and ``output_kwargs`` (hardware: a custom :class:`PressureOutput` as ``"module:Class"``, called
+with ``calibration=`` and the table), ``channels``, ``full_scale_kpa`` (140),
 ``v_max`` (10), ``port``, ``baudrate``, ``ack_timeout`` (s; 0.02 on hardware, 0.05 emulated),
 ``write_timeout`` (s; 0.05 on hardware, 0.5 emulated), ``clock`` ("real" or "fake", sim only),
 ``frame_rate`` (emulated, default 120), ``natnet_version`` (emulated, e.g. [4, 1]), ``faults`` (table of
@@ -17,7 +20,8 @@ Keys (all optional except where a kind needs them): ``plant`` (class name in
 table for hardware: ``kind = "natnet"`` (``server``, ``command_port``, ``data_port``,
 ``rigid_body_id``, ``components``, ``scale``, ``workspace``, ``max_frame_jump``) or ``kind = "udp"``
 (``port``, ``n_outputs``, ``sender``, ``workspace``) or ``kind = "zmq"`` (``endpoint``,
-``n_outputs``). Unknown keys are refused by name; a plant is checked against
+``n_outputs``) or ``kind = "module:Class"`` (a custom :class:`PoseSource`, called with ``clock=`` and
+the table's other keys). Unknown keys are refused by name; a plant is checked against
 :class:`softkoop.systems.Plant` and a calibration against the protocol (at most 32 channels, limits
 within the DAC range) before anything is started.
 """
@@ -35,6 +39,7 @@ from .fake_firmware import FakeFirmware
 from .fake_natnet import FakeNatNetServer
 from .interfaces import PressureCalibration
 from .natnet_source import NatNetSource
+from .plugins import OUTPUT_MEMBERS, SOURCE_MEMBERS, builtin_plants, instantiate, resolve_class
 from .serial_regulator import SerialRegulator, check_encodable
 from .simrig import FaultSpec, PlantEmulator, SimRig
 from .udp_source import UdpPoseSource, ZmqPoseSource
@@ -42,7 +47,7 @@ from .udp_source import UdpPoseSource, ZmqPoseSource
 __all__ = ["Rig", "build_plant", "build_rig", "RIG_KEYS", "SOURCE_KEYS", "EMULATED_FRAME_RATE",
            "EMULATED_LOOP_DEFAULTS"]
 
-RIG_KEYS = {"kind", "plant", "plant_kwargs", "channels", "full_scale_kpa", "v_max", "port", "baudrate", "clock",
+RIG_KEYS = {"kind", "plant", "plant_kwargs", "output", "output_kwargs", "channels", "full_scale_kpa", "v_max", "port", "baudrate", "clock",
             "frame_rate", "natnet_version", "faults", "seed", "reset_kwargs", "ack_timeout", "write_timeout"}
 SOURCE_KEYS = {"natnet": {"kind", "server", "command_port", "data_port", "rigid_body_id", "components", "scale",
                           "local", "connect_timeout", "keepalive", "workspace", "max_frame_jump"},
@@ -99,18 +104,58 @@ class Rig:
         self.close()
 
 
-def build_plant(name: str, kwargs: dict | None = None):
-    """An instance of ``softkoop.systems.<name>(**kwargs)``."""
-    import softkoop.systems as systems
-
-    cls = getattr(systems, str(name), None)
-    if cls is None or not isinstance(cls, type):
-        raise ValueError(f"rig.plant: expected a plant class of softkoop.systems, received {name!r}")
+def build_plant(name: str, kwargs: dict | None = None, folder=None):
+    """An instance of the plant class ``name`` (see :func:`~softkoop.hardware.plugins.resolve_class`)
+    built with ``kwargs``, checked against :class:`softkoop.systems.Plant`."""
+    cls = resolve_class("rig.plant", name, builtins=builtin_plants(), folder=folder)
+    if kwargs is not None and not isinstance(kwargs, dict):
+        raise ValueError(f"rig.plant_kwargs: expected a table, received {kwargs!r}")
     try:
         plant = cls(**(kwargs or {}))
+    except Exception as exc:              # a built-in's TypeError or a user class's own error
+        raise ValueError(f"rig.plant_kwargs: {name} refused {kwargs or {}!r}: {type(exc).__name__}: {exc}") from exc
+    try:
+        plant = check_plant(plant, f"rig.plant ({name})")
     except TypeError as exc:
-        raise ValueError(f"rig.plant_kwargs: {name} refused {kwargs!r}: {exc}") from exc
-    return check_plant(plant, f"rig.plant ({name})")
+        raise ValueError(str(exc)) from exc
+    check_positive(f"rig.plant ({name}).Ts", plant.Ts)
+    for attr in ("n_inputs", "n_outputs"):
+        check_int(f"rig.plant ({name}).{attr}", getattr(plant, attr), 1)
+    return plant
+
+
+def _custom_source(src_cfg: dict, clock, folder):
+    """A ``[source]`` of ``kind = "module:Class"`` (or an installed ``softkoop.sources`` plug-in)."""
+    cls = resolve_class("source.kind", src_cfg.pop("kind"), builtins=dict.fromkeys(SOURCE_KEYS), folder=folder)
+    return instantiate("source.kind", cls, src_cfg, SOURCE_MEMBERS, "softkoop.hardware.PoseSource", clock=clock)
+
+
+def _custom(config: dict, cfg: dict, clock, folder) -> Rig:
+    """A hardware rig whose output is ``rig.output = "module:Class"`` (called with ``calibration=``)."""
+    for key in ("port", "baudrate", "ack_timeout", "write_timeout"):
+        if key in cfg:
+            raise ValueError(f"rig.{key}: belongs to the built-in serial regulator, not to rig.output = "
+                             f"{cfg['output']!r} (give it in rig.output_kwargs)")
+    cal = _calibration(cfg, cfg.get("channels", 3))
+    cls = resolve_class("rig.output", cfg["output"], folder=folder)
+    out = instantiate("rig.output", cls, cfg.get("output_kwargs"), OUTPUT_MEMBERS,
+                      "softkoop.hardware.PressureOutput", calibration=cal)
+    return Rig(out, _source(config, clock, folder), clock, cal)
+
+
+def _source(config: dict, clock, folder):
+    """The pose source of ``config["source"]`` (NatNet unless ``kind`` says otherwise)."""
+    src_cfg = dict(config.get("source", {}))
+    skind = src_cfg.get("kind", "natnet")
+    if skind not in SOURCE_KEYS:
+        return _custom_source(src_cfg, clock, folder)
+    _check_keys("source", src_cfg, SOURCE_KEYS[skind])
+    src_cfg.pop("kind", None)
+    if skind == "natnet":
+        return NatNetSource(clock=clock, **src_cfg)
+    if skind == "udp":
+        return UdpPoseSource(int(src_cfg.pop("n_outputs")), clock=clock, **src_cfg)
+    return ZmqPoseSource(int(src_cfg.pop("n_outputs")), clock=clock, **src_cfg)
 
 
 def _calibration(cfg: dict, m: int, plant=None) -> PressureCalibration:
@@ -124,7 +169,7 @@ def _calibration(cfg: dict, m: int, plant=None) -> PressureCalibration:
     return PressureCalibration.enfield(m, full, v_max)
 
 
-def build_rig(config: dict, plant=None) -> Rig:
+def build_rig(config: dict, plant=None, folder=None) -> Rig:
     """Build the rig described by ``config["rig"]`` (and ``config["source"]``); see the module docstring.
 
     Parameters
@@ -133,6 +178,8 @@ def build_rig(config: dict, plant=None) -> Rig:
         The parsed TOML configuration.
     plant : Plant, optional
         Use this plant instead of ``rig.plant`` (sim and emulated kinds).
+    folder : path, optional
+        The configuration file's folder: ``"module:Class"`` values are imported from it first.
     """
     cfg = dict(config.get("rig", {}))
     _check_keys("rig", cfg, RIG_KEYS)
@@ -140,7 +187,7 @@ def build_rig(config: dict, plant=None) -> Rig:
     if kind in ("sim", "emulated") and plant is None:
         if "plant" not in cfg:
             raise ValueError(f"rig.plant: a {kind!r} rig needs a plant class name, received none")
-        plant = build_plant(cfg["plant"], cfg.get("plant_kwargs"))
+        plant = build_plant(cfg["plant"], cfg.get("plant_kwargs"), folder)
     elif plant is not None:
         check_plant(plant)
     if kind == "sim":
@@ -167,6 +214,8 @@ def build_rig(config: dict, plant=None) -> Rig:
         rig.source = NatNetSource(command_port=rig.server.command_port, components=tuple(range(n)), clock=clock)
         return rig
     if kind == "hardware":
+        if "output" in cfg:                  # a custom output driver: no serial port, its own DAC range
+            return _custom(config, cfg, clock, folder)
         if "port" not in cfg:
             raise ValueError("rig.port: a 'hardware' rig needs the regulator's serial port, received none")
         cal = check_encodable(_calibration(cfg, cfg.get("channels", 3)), float(cfg.get("v_max", 10.0)))
@@ -174,17 +223,5 @@ def build_rig(config: dict, plant=None) -> Rig:
                               ack_timeout=check_positive("rig.ack_timeout", cfg.get("ack_timeout", 0.02)),
                               write_timeout=check_positive("rig.write_timeout", cfg.get("write_timeout", 0.05)),
                               full_scale=float(cfg.get("v_max", 10.0)))
-        src_cfg = dict(config.get("source", {}))
-        skind = src_cfg.get("kind", "natnet")
-        if skind not in SOURCE_KEYS:
-            raise ValueError(f"source.kind: expected 'natnet', 'udp' or 'zmq', received {skind!r}")
-        _check_keys("source", src_cfg, SOURCE_KEYS[skind])
-        src_cfg.pop("kind", None)
-        if skind == "natnet":
-            src = NatNetSource(clock=clock, **src_cfg)
-        elif skind == "udp":
-            src = UdpPoseSource(int(src_cfg.pop("n_outputs")), clock=clock, **src_cfg)
-        else:
-            src = ZmqPoseSource(int(src_cfg.pop("n_outputs")), clock=clock, **src_cfg)
-        return Rig(out, src, clock, cal)
+        return Rig(out, _source(config, clock, folder), clock, cal)
     raise ValueError(f"rig.kind: expected 'sim', 'emulated' or 'hardware', received {kind!r}")
