@@ -46,11 +46,11 @@ import logging
 import sys
 
 from ..hardware.config import ConfigError, load_config
-from . import _collect, _evaluate, _fit, _recording, _run
+from . import _collect, _evaluate, _fit, _info, _recording, _run
 from ._collect import collect
 from ._common import (EXIT_COMPLETED_WITH_FAULTS, EXIT_CONFIG, EXIT_FAULT, EXIT_STATUS_HELP, Parser,
                       SignalInterrupt, log, signals_as_interrupts)
-from ._drive import add_arguments, command
+from ._drive import command
 from ._run import run
 
 __all__ = ["main", "load_config", "collect", "run", "ConfigError", "EXIT_FAULT", "EXIT_COMPLETED_WITH_FAULTS",
@@ -60,7 +60,7 @@ __all__ = ["main", "load_config", "collect", "run", "ConfigError", "EXIT_FAULT",
 EXAMPLES = {"collect": _collect.EXAMPLE, "run": _run.EXAMPLE}
 
 #: the subcommands that take arguments rather than a configuration, and their modules
-_TOOLS = {"fit": _fit, "evaluate": _evaluate}
+_TOOLS = {"fit": _fit, "evaluate": _evaluate, "info": _info}
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -69,11 +69,8 @@ def _parser() -> argparse.ArgumentParser:
                     epilog=EXIT_STATUS_HELP + "\nminimal configurations:\n\n" + "\n".join(
                         f"softkoop {k} CONFIG.toml\n{v}" for k, v in EXAMPLES.items()))
     sub = parser.add_subparsers(dest="command", required=True)
-    for name, mod in (("collect", _collect), ("run", _run)):
-        p = sub.add_parser(name, help=mod.HELP, description=mod.HELP,
-                           epilog=EXIT_STATUS_HELP + "\nminimal CONFIG:\n" + mod.EXAMPLE,
-                           formatter_class=argparse.RawDescriptionHelpFormatter)
-        add_arguments(p)
+    _collect.add_parser(sub)
+    _run.add_parser(sub)
     _recording.add_parser(sub)
     for mod in _TOOLS.values():
         mod.add_parser(sub)

@@ -4,7 +4,7 @@ from __future__ import annotations
 from ..hardware.config import check_output, check_section, check_tables
 from ._drive import build, drive, loop_plan
 
-__all__ = ["collect", "EXAMPLE", "HELP"]
+__all__ = ["collect", "add_parser", "EXAMPLE", "HELP"]
 
 HELP = "randomized ramp-and-hold data collection"
 
@@ -21,6 +21,12 @@ ramp_time = 3.0               # s, T_u of (3.66)
 stagger = 1.0                 # s between channels
 seed = 0
 """
+
+
+def add_parser(sub) -> None:
+    from ._drive import add_arguments
+
+    add_arguments(sub, "collect", HELP, EXAMPLE)
 
 
 def collect(config: dict, progress: bool = True, folder=None):

@@ -78,13 +78,21 @@ def drive(config, plan: LoopPlan, rig, controller, reference, out_path, section,
     return report
 
 
-def add_arguments(p) -> None:
-    """The options ``collect`` and ``run`` share."""
+def add_arguments(sub, name: str, helptext: str, example: str):
+    """The subparser of ``collect`` or ``run`` with the options they share; returns it."""
+    import argparse
+
+    from ._common import EXIT_STATUS_HELP
+
+    p = sub.add_parser(name, help=helptext, description=helptext,
+                       epilog=EXIT_STATUS_HELP + "\nminimal CONFIG:\n" + example,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("config", help="TOML configuration file")
     p.add_argument("--duration", type=float, help="override loop.duration (s)")
     p.add_argument("--output", help="override the recording path")
     p.add_argument("--overwrite", action="store_true", help="replace an existing recording")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return p
 
 
 def command(args, fn) -> int:
@@ -104,6 +112,8 @@ def command(args, fn) -> int:
             section["output"] = args.output
         if args.overwrite:
             section["overwrite"] = True
+        if getattr(args, "figure", None) is not None:
+            section["figure"] = args.figure
         with signals_as_interrupts():
             report = fn(config, progress=not args.no_progress, folder=Path(args.config).resolve().parent)
     except ConfigError as exc:

@@ -1,12 +1,14 @@
 """``softkoop run CONFIG.toml``: a saved Koopman model + K-MPC/K-BMPC/K-NMPC tracking a reference."""
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 from ..hardware.config import ConfigError, check_output, check_section, check_tables, load_reference
 from ._drive import build, drive, loop_plan
+from ._report import TimedController, check_figure, format_summary, plot_tracking, summarize
 
-__all__ = ["run", "EXAMPLE", "HELP"]
+__all__ = ["run", "add_parser", "EXAMPLE", "HELP"]
 
 HELP = "a saved model and K-MPC / K-BMPC / K-NMPC on a rig"
 
@@ -24,7 +26,16 @@ reference = "ref.npy"         # (K, n_ref) rows at the loop rate, .npy or .csv
 output = "run.sqlite"
 horizon = 24
 weights = { running = 100.0, input = 0.01, rate = 0.1 }
+settle_time = 2.0             # s not scored in the tracking error printed at the end
+figure = "run.svg"            # optional: reference against measurement (.png, .svg, .pdf)
 """
+
+
+def add_parser(sub) -> None:
+    from ._drive import add_arguments
+
+    p = add_arguments(sub, "run", HELP, EXAMPLE)
+    p.add_argument("--figure", help="draw reference against measurement here (.png, .svg or .pdf); sets run.figure")
 
 
 def _controller(c: dict, model, cal):
@@ -46,7 +57,8 @@ def _controller(c: dict, model, cal):
 def run(config: dict, progress: bool = True, folder=None):
     """A saved model and K-MPC (or K-BMPC, K-NMPC) on the rig, tracking ``config["run"]["reference"]``.
 
-    Returns the loop report.
+    Returns the loop report; prints the tracking error after ``run.settle_time`` s (default 1 s),
+    the solve times and the faults, and draws ``run.figure`` if given.
 
     ``folder`` is the configuration file's folder (``"module:Class"`` plug-ins are imported from it).
 
@@ -62,6 +74,7 @@ def run(config: dict, progress: bool = True, folder=None):
     c = check_section("run", dict(config.get("run", {})), required=("model", "reference"))
     plan = loop_plan(config)
     out = check_output("run.output", c.get("output", "run.sqlite"), c.get("overwrite", False))
+    figure = check_figure("run.figure", c.get("figure"))
     if not Path(c["model"]).is_file():
         raise ConfigError(f"run.model: expected a saved model (.npz), received {c['model']!r} (no such file)")
     try:
@@ -71,5 +84,16 @@ def run(config: dict, progress: bool = True, folder=None):
     with build(config, folder) as rig:
         ctrl = _controller(c, model, rig.calibration)
         reference = load_reference("run.reference", c["reference"], getattr(ctrl, "n_ref", None))
-        return drive(config, plan, rig, ctrl, reference, out, "run",
-                     {"mode": "run", "model": str(c["model"]), "progress": progress})
+        timed = TimedController(ctrl)
+        report = drive(config, plan, rig, timed, reference, out, "run",
+                       {"mode": "run", "model": str(c["model"]), "progress": progress})
+        rate = plan.rate_for(rig)
+    from ..hardware import read_recording
+
+    rec = read_recording(out)
+    sys.stdout.write(format_summary(summarize(rec, reference, ctrl, rate, c.get("settle_time", 1.0), timed,
+                                              report.faults)))
+    if figure is not None:
+        plot_tracking(figure, rec, reference, ctrl, rate, f"{c.get('controller', 'K-MPC')}, {Path(c['model']).name}")
+        sys.stdout.write(f"tracking figure: {figure}\n")
+    return report

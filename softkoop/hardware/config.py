@@ -29,7 +29,7 @@ SECTIONS = {
                 "seed": "seed", "overwrite": "bool"},
     "run": {"model": "path", "reference": "path", "output": "path", "horizon": "horizon",
             "output_selection": "selection", "weights": "weights", "controller": "controller",
-            "overwrite": "bool"},
+            "overwrite": "bool", "settle_time": "nonnegative", "figure": "path"},
 }
 CONTROLLERS = ("K-MPC", "K-BMPC", "K-NMPC")
 _WEIGHTS = ("running", "terminal", "input", "rate")
