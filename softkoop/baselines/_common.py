@@ -7,6 +7,7 @@ import numpy as np
 
 from .._validation import as_matrix, as_vector, check_int
 from .._model import DynamicalModel
+from ..data.timing import sample_time
 from ..data.trajectory import Trajectory, as_trajectories
 
 __all__ = ["MissingHistoryError", "BaselineModel", "validation_split"]
@@ -78,7 +79,7 @@ class BaselineModel(DynamicalModel):
         trajs = as_trajectories("data", data)
         self.n_outputs_ = trajs[0].n_outputs
         self.n_inputs_ = trajs[0].n_inputs
-        self.Ts_ = float(np.median(np.concatenate([np.diff(tr.t) for tr in trajs if len(tr) > 1])))
+        self.Ts_ = sample_time([tr.t for tr in trajs], name="data")
         self._record_range(np.vstack([tr.y for tr in trajs]), np.vstack([tr.u for tr in trajs]))
         self._fit(trajs)
         return self

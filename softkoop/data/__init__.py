@@ -2,6 +2,8 @@
 
 =====================  ==========================================================================
 :mod:`.trajectory`     the data type: ``t (T,)``, ``y (T, n)``, ``u (T, m)``, optional load ``w``
+:mod:`.timing`         the sample time: ``Ts`` from time stamps, and the check that model, controller,
+                       loop and plant agree on it (:class:`SampleTimeError`)
 :mod:`.inputs`         excitation signals: ramp-and-hold (3.66) and sinusoids (4.14)
 :mod:`.collect`        run a plant under an input generator and record trajectories
 :mod:`.snapshots`      delay embedding (3.18), snapshot pairs, filters, measurement noise
@@ -15,13 +17,14 @@ trajectories are a list, and ``u[k]`` is held from ``t[k]`` to ``t[k+1]``. The s
 attributes (``softkoop.data.collect.collect``); only names that are unambiguous across them are
 re-exported here.
 """
-from . import collect, datasets, filters, inputs, references, snapshots, trajectory
+from . import collect, datasets, filters, inputs, references, snapshots, timing, trajectory
 from .collect import run_trial
 from .inputs import RampAndHold, Sinusoids
 from .references import Reference
 from .snapshots import SnapshotPairs, snapshot_pairs
+from .timing import SampleTimeError, common_sample_time, sample_time
 from .trajectory import Trajectory, as_trajectories
 
-__all__ = ["collect", "datasets", "filters", "inputs", "references", "snapshots", "trajectory", "Trajectory",
+__all__ = ["collect", "datasets", "filters", "inputs", "references", "snapshots", "timing", "trajectory", "Trajectory",
            "as_trajectories", "RampAndHold", "Sinusoids", "run_trial", "SnapshotPairs", "snapshot_pairs",
-           "Reference"]
+           "Reference", "SampleTimeError", "sample_time", "common_sample_time"]

@@ -26,6 +26,7 @@ import scipy.io
 
 from .._validation import as_array, as_matrix, as_vector, check_int, check_positive
 from .datasets import INCH, REFERENCE_FILES, load_reference_mat
+from .timing import sample_time
 
 __all__ = [
     "Reference", "from_points", "circle", "polygon", "star", "pacman", "block_m", "three_link_m",
@@ -82,7 +83,7 @@ class Reference:
         """Sampling period in s."""
         if len(self) < 2:
             raise ValueError("Ts: a reference needs at least 2 samples to have a sampling period")
-        return float(self.t[1] - self.t[0])
+        return sample_time(self.t)
 
     @property
     def duration(self) -> float:

@@ -8,19 +8,17 @@ and a snapshot pair is ``(x[k], u[k], x[k+1])``. With ``d = 0``, ``x = y``.
 """
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 
 from .._validation import as_matrix, check_int, check_positive
+from .timing import sample_time
 from .trajectory import Trajectory, as_trajectories
 
 __all__ = ["SnapshotPairs", "snapshot_pairs", "delay_states", "embed", "shift_state", "state_dim",
            "state_names", "moving_average", "split_trajectory", "add_measurement_noise"]
-
-log = logging.getLogger(__name__)
 
 
 def state_dim(n: int, m: int, d: int) -> int:
@@ -119,7 +117,7 @@ def snapshot_pairs(data: Trajectory | Sequence[Trajectory], n_delays: int = 0) -
     trajs = as_trajectories("data", data)
     d = check_int("n_delays", n_delays, 0)
     xs, us, xn, ws = [], [], [], []
-    periods = []
+    times = []
     for tr in trajs:
         if len(tr) < d + 2:
             continue
@@ -127,17 +125,13 @@ def snapshot_pairs(data: Trajectory | Sequence[Trajectory], n_delays: int = 0) -
         xs.append(X[:-1]), xn.append(X[1:]), us.append(tr.u[d:-1])
         if tr.w is not None:
             ws.append(tr.w[d:-1])
-        periods.append(np.diff(tr.t))
+        times.append(tr.t)
     if not xs:
         raise ValueError(f"data: expected trajectories of at least n_delays + 2 = {d + 2} samples, "
                          "received none that long")
     if ws and len(ws) != len(xs):
         raise ValueError("data: expected every trajectory or none to carry a load w, received a mix")
-    dt = np.concatenate(periods)
-    Ts = float(np.median(dt))
-    spread = float(np.max(np.abs(dt - Ts)) / Ts)
-    if spread > 0.05:
-        log.warning("sampling periods vary by up to %.0f%% around Ts = %.4g s", 100 * spread, Ts)
+    Ts = sample_time(times, name="data")
     return SnapshotPairs(np.concatenate(xs), np.concatenate(us), np.concatenate(xn),
                          np.concatenate(ws) if ws else None, Ts, trajs[0].n_outputs, d)
 

@@ -13,6 +13,7 @@ from typing import Sequence
 import numpy as np
 
 from .._validation import as_array
+from .timing import sample_time
 
 __all__ = ["Trajectory", "as_trajectories"]
 
@@ -79,10 +80,10 @@ class Trajectory:
 
     @property
     def Ts(self) -> float:
-        """Median sampling period in s."""
+        """Median sampling period in s (:func:`softkoop.data.timing.sample_time`, which warns on jitter)."""
         if len(self) < 2:
             raise ValueError("Ts: a trajectory needs at least 2 samples to have a sampling period")
-        return float(np.median(np.diff(self.t)))
+        return sample_time(self.t)
 
     def slice(self, start: int, stop: int) -> "Trajectory":
         """Rows ``start:stop`` as a new trajectory."""

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._validation import as_matrix, check_int, check_positive
+from ..data.timing import common_sample_time
 from ..mpc.protocol import check_controller
 from ._plan import Plan, check_result
 from ._threads import DaemonWorker, close_quietly
@@ -47,7 +48,7 @@ from .safety import Fault, SafetyFilter
 from .settings import COMPLETION_FAULTS, PERSISTENT, LoopReport, LoopSettings, LoopStatus
 from .watchdog import Watchdog
 
-__all__ = ["LoopSettings", "LoopStatus", "LoopReport", "ControlLoop"]
+__all__ = ["LoopSettings", "LoopStatus", "LoopReport", "ControlLoop", "loop_rate"]
 
 log = logging.getLogger(__name__)
 
@@ -82,13 +83,27 @@ def _completion(run: _Run) -> tuple[LoopStatus, str]:
     return LoopStatus.COMPLETED, f"completed ({text}: the shifted previous plan applied)" if counted else "completed"
 
 
+def loop_rate(rate: float | None, controller) -> float:
+    """The loop rate in Hz: ``rate``, or ``1 / controller.Ts`` when ``rate`` is None; the two must agree
+    within 1 % (:class:`~softkoop.data.SampleTimeError` naming both)."""
+    period = None if rate is None else 1.0 / check_positive("rate", rate)
+    Ts = common_sample_time((f"ControlLoop(rate={rate!r})", period),
+                            (f"controller.Ts of the {type(controller).__name__}", getattr(controller, "Ts", None)))
+    if Ts is None:
+        raise ValueError(f"rate: expected a loop rate in Hz, or a controller with a sampling period Ts, received "
+                         f"rate=None and {type(controller).__name__}.Ts = None")
+    return 1.0 / Ts if rate is None else float(rate)
+
+
 class ControlLoop:
     """Drive ``output`` from ``source`` with ``controller`` at ``rate`` Hz.
 
     Parameters
     ----------
-    rate : float
-        Loop rate in Hz (12 Hz in the thesis's experiments, Ch. 4.3 and 5.3).
+    rate : float or None
+        Loop rate in Hz (12 Hz in the thesis's experiments, Ch. 4.3 and 5.3); ``None`` takes
+        ``1 / controller.Ts`` (the model's ``Ts_``). A rate whose period differs from a
+        controller's ``Ts`` by more than 1 % raises :class:`softkoop.data.SampleTimeError`.
     output : PressureOutput
     source : PoseSource
     controller : Controller
@@ -105,11 +120,11 @@ class ControlLoop:
         Default: the output calibration's limits and ``settings.max_slew``.
     """
 
-    def __init__(self, rate: float, output, source, controller, recorder=None, clock=None, *,
+    def __init__(self, rate: float | None, output, source, controller, recorder=None, clock=None, *,
                  reference=None, settings: LoopSettings | None = None, safety: SafetyFilter | None = None):
-        self.rate = check_positive("rate", rate)
-        self.period = 1.0 / self.rate
         self.controller = check_controller(controller)
+        self.rate = loop_rate(rate, controller)
+        self.period = 1.0 / self.rate
         self.output, self.source, self.recorder = output, source, recorder
         self.clock = MonotonicClock() if clock is None else clock
         self.settings = s = LoopSettings() if settings is None else settings

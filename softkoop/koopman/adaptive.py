@@ -136,6 +136,11 @@ class AdaptiveKoopman:
         return getattr(self.controller, "u_bounds", None)
 
     @property
+    def Ts(self) -> float | None:
+        """The wrapped controller's sampling period in s (its model's ``Ts_``), or None."""
+        return getattr(self.controller, "Ts", None)
+
+    @property
     def model_(self) -> Any:
         """The model the controller currently runs on (the last accepted one)."""
         return self._model

@@ -96,6 +96,7 @@ class KLMPC:
         self.n_outputs = int(model.n_outputs_)
         self.output_selection = self.inner.output_selection
         self.u_bounds = self.inner.u_bounds
+        self.Ts = self.inner.Ts
         self.w = np.array(self._w_init, dtype=float)
         self.n_rebuilds, self.rebuild_time = 0, 0.0
         self.reset()

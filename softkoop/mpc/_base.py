@@ -10,7 +10,7 @@ import numpy as np
 
 from .._validation import as_vector
 
-from .._validation import check_int
+from .._validation import check_int, check_positive
 from ._history import StateHistory
 from .cost import MPCWeights, check_u_bounds
 from .result import LazyMPCResult, MPCFallbackWarning, MPCResult, SolveStatus
@@ -39,7 +39,7 @@ class RecedingHorizon:
         self.weights = weights
         self.n_outputs, self.n_inputs = n_outputs, m
         self.n_delays = check_int("n_delays", n_delays, 0)
-        self.Ts = None if Ts is None else float(Ts)
+        self.Ts = None if Ts is None else check_positive("Ts", Ts)
         self.u_bounds = check_u_bounds(u_bounds, m)
         self._history = StateHistory(n_outputs, m, self.n_delays, embed)
         self.reset()

@@ -20,9 +20,10 @@ from __future__ import annotations
 
 from typing import Any
 
+from ..data.timing import common_sample_time
 from ..koopman import BilinearKoopman, ContinuousKoopman, KoopmanModel, LinearKoopman, NonlinearKoopman
 
-__all__ = ["model_kind", "check_model"]
+__all__ = ["model_kind", "check_model", "model_sample_time"]
 
 _ADVICE = {"linear": "softkoop.mpc.KMPC", "bilinear": "softkoop.mpc.KBMPC", "nonlinear": "softkoop.mpc.KNMPC"}
 
@@ -94,3 +95,15 @@ def check_model(model: Any, controller: str, kind: str) -> None:
                          f"(call fit(...) first)")
     if missing:
         raise TypeError(f"model: {controller} expects a fitted {kind} model; {name} lacks {', '.join(missing)}")
+
+
+def model_sample_time(model: Any, Ts: Any, controller: str) -> float | None:
+    """A controller's ``Ts`` (s): the model's ``Ts_``, which a given ``Ts`` must match within 1 %.
+
+    Raises
+    ------
+    softkoop.data.SampleTimeError
+        When ``Ts`` and ``model.Ts_`` differ by more than 1 % (both named with their values).
+    """
+    return common_sample_time((f"model.Ts_ of the {type(model).__name__}", getattr(model, "Ts_", None)),
+                              (f"{controller}(Ts=...)", Ts))

@@ -16,6 +16,7 @@ from tqdm.auto import tqdm
 
 from .._validation import as_array, check_int
 from ..data.references import window
+from ..data.timing import common_sample_time
 from ..data.trajectory import Trajectory
 from ..systems.base import check_plant
 from .protocol import check_controller
@@ -94,7 +95,7 @@ def run_closed_loop(plant: Any, controller: Any, reference: Any, *, reset_kwargs
         ``n_outputs``, ``n_inputs``, ``u_bounds`` (checked before the plant is reset).
     controller : Controller
         A :class:`softkoop.mpc.Controller` (checked before the plant is reset); its ``n_inputs``
-        must equal the plant's. After each step the input sent to the plant is reported back
+        must equal the plant's, and its ``Ts`` (if not None) the plant's ``Ts`` within 1 %. After each step the input sent to the plant is reported back
         through ``controller.observe_applied(u)``.
     reference : Reference or array_like, shape (T, n_ref)
         Targets at the plant's sampling times (row ``k`` at ``t = k Ts``).
@@ -120,6 +121,8 @@ def run_closed_loop(plant: Any, controller: Any, reference: Any, *, reset_kwargs
     ValueError
         On a bad reference, a controller whose ``n_inputs`` differs from the plant's, or a
         controller result ``u`` that is not a finite (m,) vector.
+    softkoop.data.SampleTimeError
+        When the controller's ``Ts`` (its model's ``Ts_``) and the plant's ``Ts`` differ by more than 1 %.
     """
     check_controller(controller)
     check_plant(plant)
@@ -128,6 +131,8 @@ def run_closed_loop(plant: Any, controller: Any, reference: Any, *, reset_kwargs
         raise ValueError(f"controller: expected n_inputs equal to the plant's n_inputs={plant.n_inputs}, "
                          f"received n_inputs={m}")
     horizon = check_int("controller.horizon", controller.horizon, 1)
+    common_sample_time((f"controller.Ts of the {type(controller).__name__}", getattr(controller, "Ts", None)),
+                       (f"plant.Ts of the {type(plant).__name__}", plant.Ts))
     ref = as_array("reference", getattr(reference, "y", reference), (None, None))
     T = ref.shape[0]
     steps = T - 1 if n_steps is None else check_int("n_steps", n_steps, 1)

@@ -70,10 +70,10 @@ class IteratedKBMPC(KBMPC):
     def __init__(self, model: Any, horizon: int, weights: MPCWeights = MPCWeights(), *,
                  output_selection: Any = None, u_bounds: Any = None, solver_settings: dict | None = None,
                  max_iter: int = 5, tol: float = 1e-6, linearization: str = "newton", relift: bool = False,
-                 max_backtrack: int = 4) -> None:
+                 max_backtrack: int = 4, Ts: float | None = None) -> None:
         self._configure(max_iter, tol, linearization, relift, max_backtrack, model)
         super().__init__(model, horizon, weights, output_selection=output_selection, u_bounds=u_bounds,
-                         solver_settings=solver_settings)
+                         solver_settings=solver_settings, Ts=Ts)
 
     @classmethod
     def from_matrices(cls, A: Any, B: Any, C: Any, horizon: int, weights: MPCWeights = MPCWeights(), *,

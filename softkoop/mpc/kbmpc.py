@@ -38,7 +38,7 @@ class KBMPC(KMPC):
     model : BilinearKoopman-like
         A fitted bilinear model (a linear, nonlinear or unfitted one is refused with a named
         TypeError / ValueError). Needs ``A_``, ``B_``, ``H_ (m, N, N)``, ``C_``, ``lift_state``, ``n_delays``, ``Ts``.
-    horizon, weights, output_selection, u_bounds, constraints, solver_settings
+    horizon, weights, output_selection, u_bounds, constraints, solver_settings, Ts
         As :class:`KMPC`.
 
     Warns
@@ -51,11 +51,11 @@ class KBMPC(KMPC):
 
     def __init__(self, model: Any, horizon: int, weights: MPCWeights = MPCWeights(), *,
                  output_selection: Any = None, u_bounds: Any = None, constraints: Any = None,
-                 solver_settings: dict | None = None) -> None:
+                 solver_settings: dict | None = None, Ts: float | None = None) -> None:
         check_model(model, type(self).__name__, self._model_kind)
         self._Hbil = self._check_H(model.H_, model.A_, model.B_)
         super().__init__(model, horizon, weights, output_selection=output_selection, u_bounds=u_bounds,
-                         constraints=constraints, solver_settings=solver_settings)
+                         constraints=constraints, solver_settings=solver_settings, Ts=Ts)
 
     @classmethod
     def from_matrices(cls, A: Any, B: Any, C: Any, horizon: int, weights: MPCWeights = MPCWeights(), *,

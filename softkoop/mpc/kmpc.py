@@ -9,7 +9,7 @@ import numpy as np
 
 from .._validation import as_matrix
 from ._base import RecedingHorizon
-from ._models import check_model
+from ._models import check_model, model_sample_time
 from .condensed import CondensedQP, DaqpQP, block_toeplitz, output_power_stack, toeplitz_index
 from .cost import MPCWeights, check_constraints, output_selection_matrix, reference_window
 from .result import MPCResult, SolveStatus
@@ -44,6 +44,8 @@ class KMPC(RecedingHorizon):
         Polyhedral constraints ``E y[i] + F u[i] <= b``, ``i = 0..Nh-1``.
     solver_settings : dict or None
         DAQP settings.
+    Ts : float, optional
+        Sampling period in s; default the model's ``Ts_`` (a given one must match it within 1 %).
 
     Raises
     ------
@@ -52,19 +54,21 @@ class KMPC(RecedingHorizon):
     ValueError
         On an unfitted model, bad shapes, horizon, weights or input bounds, or a singular
         condensed Hessian.
+    softkoop.data.SampleTimeError
+        When ``Ts`` and the model's ``Ts_`` differ by more than 1 %.
     """
 
     _model_kind = "linear"
 
     def __init__(self, model: Any, horizon: int, weights: MPCWeights = MPCWeights(), *,
                  output_selection: Any = None, u_bounds: Any = None, constraints: Any = None,
-                 solver_settings: dict | None = None) -> None:
+                 solver_settings: dict | None = None, Ts: float | None = None) -> None:
         check_model(model, type(self).__name__, self._model_kind)
         # the bound lift itself: Monomials evaluates one sample from a table of powers
         lift = model.lift_ if hasattr(model, "lift_") else model.lift_state
         self._setup(model.A_, model.B_, model.C_, horizon, weights, lift=lift,
                     n_delays=getattr(model, "n_delays", 0), embed=getattr(model, "embed", None),
-                    Ts=getattr(model, "Ts_", None), output_selection=output_selection, u_bounds=u_bounds,
+                    Ts=model_sample_time(model, Ts, type(self).__name__), output_selection=output_selection, u_bounds=u_bounds,
                     constraints=constraints, solver_settings=solver_settings)
 
     @classmethod

@@ -42,7 +42,7 @@ from tqdm.auto import tqdm
 
 from .._validation import check_int, check_positive
 from ._base import RecedingHorizon
-from ._models import check_model
+from ._models import check_model, model_sample_time
 from .rti import GaussNewtonRTI
 from .cost import MPCWeights, check_constraints, output_selection_matrix, reference_window
 from .result import MPCResult, OpenLoopPlan, SolveStatus
@@ -101,13 +101,17 @@ class KNMPC(RecedingHorizon):
         Extra options merged into the CasADi solver options; DAQP settings for ``"rti"``.
     rk_steps : int
         Runge-Kutta steps per period for a continuous model.
+    Ts : float, optional
+        Sampling period in s; default the model's ``Ts_`` (a given one must match it within 1 %,
+        else :class:`softkoop.data.SampleTimeError`).
     """
 
     def __init__(self, model: Any, horizon: int, weights: MPCWeights = MPCWeights(), *,
                  output_selection: Any = None, u_bounds: Any = None, constraints: Any = None,
                  solver: str = "sqpmethod", max_iter: int | None = None, retry_solver: str | None = "ipopt",
-                 solver_options: dict | None = None, rk_steps: int = 4) -> None:
+                 solver_options: dict | None = None, rk_steps: int = 4, Ts: float | None = None) -> None:
         check_model(model, type(self).__name__, "nonlinear")
+        Ts = model_sample_time(model, Ts, type(self).__name__)
         if hasattr(model, "casadi_step"):
             F, d = model.casadi_step(), int(getattr(model, "n_delays", 0))
             self.continuous = False
@@ -117,7 +121,7 @@ class KNMPC(RecedingHorizon):
         else:
             raise TypeError(f"model: expected a model with casadi_step() or casadi_vector_field(), "
                             f"received {type(model).__name__}")
-        self._setup(F, model.n_outputs_, horizon, weights, n_delays=d, Ts=getattr(model, "Ts_", None),
+        self._setup(F, model.n_outputs_, horizon, weights, n_delays=d, Ts=Ts,
                     output_selection=output_selection, u_bounds=u_bounds, constraints=constraints,
                     solver=solver, max_iter=max_iter, retry_solver=retry_solver,
                     solver_options=solver_options)
