@@ -123,6 +123,15 @@ class DynamicalModel:
         super().__init_subclass__(**kw)
         _REGISTRY[cls.__name__] = cls
 
+    def __repr__(self) -> str:
+        name = type(self).__name__
+        if not hasattr(self, "Ts_"):
+            return f"{name}(unfitted)"
+        lift = getattr(self, "lift_", None)
+        extra = "" if lift is None else f", lift={lift!r}, n_features={lift.n_features}"
+        return (f"{name}(n_outputs={self.n_outputs_}, n_inputs={self.n_inputs_}, n_delays={int(self.n_delays)}, "
+                f"Ts={self.Ts_:.6g} s{extra})")
+
     # -- fitted state ---------------------------------------------------------------------------
     def _check_fitted(self) -> None:
         if not hasattr(self, "Ts_"):
@@ -252,7 +261,8 @@ class DynamicalModel:
         config, fitted, arrays = self._file_state()
         meta = {"format": FILE_FORMAT, "version": FILE_VERSION, "class": type(self).__name__,
                 "Ts_": float(self.Ts_), "n_delays": int(self.n_delays), "n_outputs_": int(self.n_outputs_),
-                "n_inputs_": int(self.n_inputs_), "config": config, "fitted": fitted}
+                "n_inputs_": int(self.n_inputs_), "config": config, "fitted": fitted,
+                "notes": _notes(getattr(self, "notes_", None) or {}, ValueError)}
         rng = {k: getattr(self, k) for k in ("y_range_", "u_range_") if getattr(self, k, None) is not None}
         path = Path(path)
         path = path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
@@ -286,6 +296,18 @@ def file_array(arrays: dict, key: str, shape: Sequence[int | None], *, dtype: st
             raise ModelFileError(f"{key}: expected finite values, received "
                                  f"{int(a.size - np.count_nonzero(np.isfinite(a)))} NaN or infinite entries")
     return a
+
+
+def _notes(notes, error) -> dict:
+    """``notes_``: at most 16 text keys with text, finite-number or bool values (what ``softkoop fit``
+    stores: realization, validation error, training-data hash; ``softkoop info`` prints them)."""
+    ok = isinstance(notes, dict) and len(notes) <= 16 and all(
+        isinstance(k, str) and len(k) <= 64 and (isinstance(v, (str, bool)) and len(str(v)) <= 256 or
+                                                 isinstance(v, (int, float)) and math.isfinite(v))
+        for k, v in notes.items())
+    if not ok:
+        raise error(f"notes: expected at most 16 short text keys with text or finite-number values, received {notes!r}"[:300])
+    return dict(notes)
 
 
 def _meta_number(meta: dict, key: str, kind: type, minimum: float, strict: bool) -> Any:
@@ -351,4 +373,5 @@ def load_model(path: str | Path) -> DynamicalModel:
     model.Ts_, model.n_outputs_, model.n_inputs_ = Ts, n, m
     model.y_range_ = file_array(arrays, "y_range_", (2, n), optional=True)
     model.u_range_ = file_array(arrays, "u_range_", (2, m), optional=True)
+    model.notes_ = _notes(meta.get("notes", {}), ModelFileError)
     return model

@@ -2,6 +2,7 @@
 issue 13 row 18; the rows themselves are in test_fault_injection.py)."""
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -155,7 +156,8 @@ def test_collect_fit_evaluate_run_through_the_cli_on_the_simulated_rig(tmp_path,
     assert main(["fit", str(tmp_path / "c.sqlite"), "--realization", "linear", "--degree", "1", "--delays", "1",
                  "-o", str(model)]) == 0
     fit_out = capsys.readouterr().out
-    assert "val_error" in fit_out and "rank" in fit_out and model.exists()
+    assert "validation error" in fit_out and "rank" in fit_out and model.exists()
+    assert re.search(r"^Ts +0.05 s \(20 Hz\)$", fit_out, re.M), fit_out        # Ts in s (ThreeLinkArm)
     assert main(["fit", str(tmp_path / "c.sqlite"), "-o", str(model)]) == EXIT_CONFIG     # exists: --overwrite
     assert main(["evaluate", str(model), str(tmp_path / "c.sqlite"), "--train", str(tmp_path / "c.sqlite"),
                  "--figure", str(tmp_path / "roll.png")]) == 0

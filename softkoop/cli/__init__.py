@@ -63,8 +63,13 @@ EXAMPLES = {"collect": _collect.EXAMPLE, "run": _run.EXAMPLE}
 _TOOLS = {"fit": _fit, "evaluate": _evaluate, "info": _info}
 
 
+#: the one-line description ``softkoop --help`` prints (plain text, no markup)
+DESCRIPTION = ("softkoop: collect data on a rig, fit Koopman models, inspect and score them, and run "
+               "model-based control (K-MPC, K-BMPC, K-NMPC), configured by TOML")
+
+
 def _parser() -> argparse.ArgumentParser:
-    parser = Parser(prog="softkoop", description=__doc__.split("\n")[0],
+    parser = Parser(prog="softkoop", description=DESCRIPTION,
                     formatter_class=argparse.RawDescriptionHelpFormatter,
                     epilog=EXIT_STATUS_HELP + "\nminimal configurations:\n\n" + "\n".join(
                         f"softkoop {k} CONFIG.toml\n{v}" for k, v in EXAMPLES.items()))
@@ -84,9 +89,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "recording":
         return _recording.main(args)
     if args.command in _TOOLS:
+        from .._model import ModelFileError
+        from ..data.files import TrajectoryFileError
+        from ..data.timing import SampleTimeError
+
         try:
             return _TOOLS[args.command].main(args)
-        except ConfigError as exc:
+        except (ConfigError, ModelFileError, TrajectoryFileError, SampleTimeError) as exc:
             log.error("%s", exc)
             return EXIT_CONFIG
     return command(args, collect if args.command == "collect" else run)

@@ -1,7 +1,7 @@
 """``softkoop collect CONFIG.toml``: randomized ramp-and-hold inputs (3.66, 4.14) into a recording."""
 from __future__ import annotations
 
-from ..hardware.config import check_output, check_section, check_tables
+from ..hardware.config import check_output, check_section, check_tables, check_ticks
 from ._drive import build, drive, loop_plan
 
 __all__ = ["collect", "add_parser", "EXAMPLE", "HELP"]
@@ -29,10 +29,11 @@ def add_parser(sub) -> None:
     add_arguments(sub, "collect", HELP, EXAMPLE)
 
 
-def collect(config: dict, progress: bool = True, folder=None):
+def collect(config: dict, progress: bool = True, folder=None, inputs: dict | None = None):
     """Randomized ramp-and-hold data collection into ``config["collect"]["output"]``; returns the loop report.
 
-    ``folder`` is the configuration file's folder (``"module:Class"`` plug-ins are imported from it).
+    ``folder`` is the configuration file's folder (``"module:Class"`` plug-ins are imported from it);
+    ``inputs`` (``{"config": path}``) are files the output may not replace.
 
     Raises
     ------
@@ -45,10 +46,10 @@ def collect(config: dict, progress: bool = True, folder=None):
     check_tables(config, {"rig", "source", "loop", "collect"})
     c = check_section("collect", dict(config.get("collect", {})))
     plan = loop_plan(config)
-    out = check_output("collect.output", c.get("output", "collect.sqlite"), c.get("overwrite", False))
+    out = check_output("collect.output", c.get("output", "collect.sqlite"), c.get("overwrite", False), inputs or {})
     with build(config, folder) as rig:
         rate = plan.rate_for(rig)
-        n = int(round(plan.duration * rate)) + 1
+        n = check_ticks(plan.duration, rate) + 1
         cal = rig.calibration
         gen = RampAndHold(tuple(cal.v_min), tuple(cal.v_max), 1.0 / rate, c.get("ramp_time", 3.0),
                           c.get("hold_time", 0.0), c.get("stagger", 0.0))

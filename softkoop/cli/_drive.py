@@ -6,7 +6,7 @@ import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..hardware.config import ConfigError, loop_settings
+from ..hardware.config import ConfigError, check_rig_values, check_ticks, loop_settings
 from ..hardware.settings import LoopSettings
 from ._common import log
 
@@ -48,6 +48,7 @@ def build(config: dict, folder=None):
     """The rig of ``config["rig"]`` (a bad value is a :class:`ConfigError`); plug-ins from ``folder`` first."""
     from ..hardware.rigs import build_rig
 
+    check_rig_values(config)
     try:
         return build_rig(config, folder=folder)
     except (TypeError, ValueError) as exc:
@@ -58,19 +59,26 @@ def drive(config, plan: LoopPlan, rig, controller, reference, out_path, section,
     """Run ``controller`` on ``rig`` for ``plan.duration`` s, recording into ``out_path``; the loop report."""
     from ..hardware import ControlLoop, Recorder
 
+    from ..data.timing import SampleTimeError
+
     rate = plan.rate_for(rig)
+    n_ticks = check_ticks(plan.duration, rate)
     progress = extra.pop("progress", False)
     meta = {"config": config, "calibration": rig.calibration.as_dict(), "rate": rate, **extra}
     try:
         loop = ControlLoop(rate, rig.output, rig.source, controller, None, rig.clock, reference=reference,
                            settings=plan.settings_for(rig))
+    except SampleTimeError as exc:
+        given = "loop.rate" if plan.rate is not None else "rig.plant's Ts (loop.rate not given)"
+        raise ConfigError(f"{given}: the loop would run at {rate:g} Hz (period {1.0 / rate:.6g} s), which "
+                          f"disagrees with the model by more than 1 %: {exc}") from exc
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{section}: {exc}") from exc
     rec = Recorder(out_path, rig.calibration.n_channels, rig.source.n_outputs, meta, overwrite=True)
     loop.recorder = rec
     try:
         with loop:
-            report = loop.run(n_ticks=max(1, int(round(plan.duration * rate))), progress=progress)
+            report = loop.run(n_ticks=n_ticks, progress=progress)
     finally:
         rec.close()
     log.info("%s: %d ticks, %d deadline misses, faults %s -> %s", report.status.value, report.ticks,
@@ -91,7 +99,12 @@ def add_arguments(sub, name: str, helptext: str, example: str):
     p.add_argument("--duration", type=float, help="override loop.duration (s)")
     p.add_argument("--output", help="override the recording path")
     p.add_argument("--overwrite", action="store_true", help="replace an existing recording")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar (there is none unless stderr "
+                                                                "is a terminal)")
+    p.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
+                   help="override any configuration key, the value read as TOML (e.g. --set run.horizon=12 "
+                        "--set 'run.weights.running=50' --set run.controller=K-BMPC); repeatable")
+    p.add_argument("--seed", type=int, help="seed of the random draws (collect.seed and rig.seed)")
     return p
 
 
@@ -99,12 +112,27 @@ def command(args, fn) -> int:
     """``collect`` or ``run`` (``fn``) from the command line; the exit status."""
     import signal
 
+    import sys
+
     from ..hardware import HardwareFault, LoopStatus
-    from ..hardware.config import load_config
+    from ..hardware.config import load_config, set_key
     from ._common import EXIT_COMPLETED_WITH_FAULTS, EXIT_CONFIG, EXIT_FAULT, section_of, signals_as_interrupts
 
     try:
+        from serial import SerialException
+    except ImportError:                   # pragma: no cover  (pyserial is a dependency)
+        SerialException = OSError
+    config: dict = {}
+    try:
         config = load_config(args.config)
+        for assignment in args.set:
+            set_key(config, assignment)
+        if args.seed is not None:
+            if args.seed < 0:
+                raise ConfigError(f"--seed: expected an integer >= 0, received {args.seed}")
+            if args.command == "collect":
+                section_of(config, "collect")["seed"] = args.seed
+            section_of(config, "rig")["seed"] = args.seed
         if args.duration is not None:
             section_of(config, "loop")["duration"] = args.duration
         section = section_of(config, args.command)
@@ -115,9 +143,17 @@ def command(args, fn) -> int:
         if getattr(args, "figure", None) is not None:
             section["figure"] = args.figure
         with signals_as_interrupts():
-            report = fn(config, progress=not args.no_progress, folder=Path(args.config).resolve().parent)
+            report = fn(config, progress=not args.no_progress and sys.stderr.isatty(),
+                        folder=Path(args.config).resolve().parent, inputs={"config": args.config})
     except ConfigError as exc:
         log.error("configuration: %s", exc)
+        return EXIT_CONFIG
+    except SerialException as exc:
+        port = config.get("rig", {}).get("port") if isinstance(config.get("rig"), dict) else None
+        log.error("configuration: rig.port: cannot open the serial port %r: %s", port, exc)
+        return EXIT_CONFIG
+    except OverflowError as exc:
+        log.error("configuration: a value is out of range for the device or the operating system: %s", exc)
         return EXIT_CONFIG
     except HardwareFault as exc:
         log.error("%s", exc)

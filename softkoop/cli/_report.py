@@ -165,6 +165,11 @@ def plot_tracking(path: Path, recording: dict, reference, ctrl, rate: float, tit
     if title:
         axes[0, 0].set_title(title, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    from .._io import atomic_path
+
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, format=Path(path).suffix[1:].lower())
+    finally:
+        plt.close(fig)
     return path

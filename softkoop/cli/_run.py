@@ -38,15 +38,36 @@ def add_parser(sub) -> None:
     p.add_argument("--figure", help="draw reference against measurement here (.png, .svg or .pdf); sets run.figure")
 
 
+#: the realization each controller needs (``fit --realization``) and the controller of each realization
+NEEDS = {"K-MPC": "linear", "K-BMPC": "bilinear", "K-NMPC": "nonlinear"}
+CONTROLLER_OF = {v: k for k, v in NEEDS.items()}
+
+
+def _kind(model) -> str | None:
+    from ..koopman import BilinearKoopman, ContinuousKoopman, LinearKoopman, NonlinearKoopman
+
+    for cls, kind in ((BilinearKoopman, "bilinear"), (LinearKoopman, "linear"),
+                      ((NonlinearKoopman, ContinuousKoopman), "nonlinear")):
+        if isinstance(model, cls):
+            return kind
+    return None
+
+
 def _controller(c: dict, model, cal):
     from ..mpc import KBMPC, KMPC, KNMPC, MPCWeights
 
-    cls = {"K-MPC": KMPC, "K-BMPC": KBMPC, "K-NMPC": KNMPC}[c.get("controller", "K-MPC")]
+    name = c.get("controller", "K-MPC")
+    cls = {"K-MPC": KMPC, "K-BMPC": KBMPC, "K-NMPC": KNMPC}[name]
+    kind = _kind(model)
+    if kind is not None and kind != NEEDS[name]:
+        raise ConfigError(f'run.controller: controller = "{name}" needs a {NEEDS[name]} model; run.model = '
+                          f'{str(c.get("model"))!r} is a {kind} model: set controller = "{CONTROLLER_OF[kind]}", '
+                          f'or fit a {NEEDS[name]} model (softkoop fit --realization {NEEDS[name]})')
     try:
         ctrl = cls(model, c.get("horizon", 24), MPCWeights(**c.get("weights", {})),
                    output_selection=c.get("output_selection"), u_bounds=(cal.v_min, cal.v_max))
     except (TypeError, ValueError) as exc:
-        raise ConfigError(f"run.controller: {c.get('controller', 'K-MPC')} refused the model or its settings: "
+        raise ConfigError(f'run.controller: controller = "{name}" refused the model or its settings: '
                           f"{exc}") from exc
     if ctrl.n_inputs != cal.n_channels:
         raise ConfigError(f"run.model: expected a model with {cal.n_channels} inputs (the rig's channels), "
@@ -54,13 +75,14 @@ def _controller(c: dict, model, cal):
     return ctrl
 
 
-def run(config: dict, progress: bool = True, folder=None):
+def run(config: dict, progress: bool = True, folder=None, inputs: dict | None = None):
     """A saved model and K-MPC (or K-BMPC, K-NMPC) on the rig, tracking ``config["run"]["reference"]``.
 
     Returns the loop report; prints the tracking error after ``run.settle_time`` s (default 1 s),
     the solve times and the faults, and draws ``run.figure`` if given.
 
-    ``folder`` is the configuration file's folder (``"module:Class"`` plug-ins are imported from it).
+    ``folder`` is the configuration file's folder (``"module:Class"`` plug-ins are imported from it);
+    ``inputs`` (``{"config": path}``) are files the outputs may not replace (nor the model or reference).
 
     Raises
     ------
@@ -73,13 +95,16 @@ def run(config: dict, progress: bool = True, folder=None):
     check_tables(config, {"rig", "source", "loop", "run"})
     c = check_section("run", dict(config.get("run", {})), required=("model", "reference"))
     plan = loop_plan(config)
-    out = check_output("run.output", c.get("output", "run.sqlite"), c.get("overwrite", False))
+    sources = {**(inputs or {}), "run.model": c["model"], "run.reference": c["reference"]}
+    out = check_output("run.output", c.get("output", "run.sqlite"), c.get("overwrite", False), sources)
     figure = check_figure("run.figure", c.get("figure"))
+    if figure is not None:
+        check_output("run.figure", figure, True, {**sources, "run.output": out})
     if not Path(c["model"]).is_file():
         raise ConfigError(f"run.model: expected a saved model (.npz), received {c['model']!r} (no such file)")
     try:
         model = load_model(c["model"])
-    except Exception as exc:
+    except Exception as exc:     # ModelFileError, or an OS error reading it
         raise ConfigError(f"run.model: cannot load {c['model']!r}: {exc}") from exc
     with build(config, folder) as rig:
         ctrl = _controller(c, model, rig.calibration)

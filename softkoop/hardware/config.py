@@ -18,10 +18,18 @@ import numpy as np
 from .settings import LoopSettings
 
 __all__ = ["ConfigError", "load_config", "check_tables", "number", "integer", "boolean", "string",
-           "loop_settings", "check_section", "check_output", "load_reference", "MAX_DURATION", "SECTIONS"]
+           "loop_settings", "check_section", "check_output", "load_reference", "check_rig_values", "check_ticks",
+           "set_key", "MAX_DURATION", "MAX_TICKS", "MAX_CHANNELS", "MAX_OUTPUTS", "MAX_DEPTH", "MAX_CONFIG_BYTES",
+           "SECTIONS"]
 
 #: longest run a configuration may ask for, s (about 116 days)
 MAX_DURATION = 1e7
+#: most loop ticks one run may ask for (``duration x rate``; 10^7 ticks are 9.6 days at 12 Hz)
+MAX_TICKS = 10_000_000
+#: most pressure channels (the wire protocol's limit) and most measured outputs of a rig
+MAX_CHANNELS, MAX_OUTPUTS = 32, 1000
+#: deepest nesting of tables and arrays in a configuration, and its largest size in bytes
+MAX_DEPTH, MAX_CONFIG_BYTES = 16, 1_000_000
 
 #: the keys of each command's section and the check of each value
 SECTIONS = {
@@ -39,16 +47,62 @@ class ConfigError(ValueError):
     """A configuration value that cannot be used; the message names the key."""
 
 
+def _depth(value, key: str, level: int = 1) -> None:
+    if level > MAX_DEPTH:
+        raise ConfigError(f"{key}: expected tables and arrays nested at most {MAX_DEPTH} deep, received deeper")
+    if isinstance(value, dict):
+        for k, v in value.items():
+            _depth(v, f"{key}.{k}" if key != "config" else str(k), level + 1)
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            _depth(v, f"{key}[{i}]", level + 1)
+
+
 def load_config(path) -> dict:
-    """Parse a TOML configuration file (a missing file or bad TOML is a :class:`ConfigError`)."""
+    """Parse a TOML configuration file (a missing, oversized or deeply nested file or bad TOML is a
+    :class:`ConfigError` naming the file)."""
     p = Path(path)
     if not p.is_file():
         raise ConfigError(f"config: expected a TOML file, received {str(p)!r} (no such file)")
     try:
-        with open(p, "rb") as f:
-            return tomllib.load(f)
+        size = p.stat().st_size
+        if size > MAX_CONFIG_BYTES:
+            raise ConfigError(f"config: expected a TOML file of at most {MAX_CONFIG_BYTES} bytes, received "
+                              f"{str(p)!r} of {size} bytes")
+        text = p.read_bytes().decode("utf-8")
+        config = tomllib.loads(text)
+    except ConfigError:
+        raise
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"config: {str(p)!r} is not valid TOML: {exc}") from exc
+    except RecursionError:
+        raise ConfigError(f"config: {str(p)!r} nests tables or arrays deeper than {MAX_DEPTH} levels") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"config: cannot read {str(p)!r}: {exc}") from exc
+    _depth(config, "config")
+    return config
+
+
+def set_key(config: dict, assignment: str) -> None:
+    """Apply one ``--set section.key=value`` to ``config``: the value is parsed as a TOML value
+    (``10``, ``1e-3``, ``true``, ``[1, 2]``, ``{ running = 10 }``, ``"text"``), or taken as text
+    when it is not one (``run.controller=K-BMPC``)."""
+    key, eq, raw = str(assignment).partition("=")
+    parts = key.strip().split(".")
+    if not eq or len(parts) < 2 or not all(p.strip() for p in parts):
+        raise ConfigError(f"--set: expected section.key=value (e.g. run.horizon=12), received {assignment!r}")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except (tomllib.TOMLDecodeError, RecursionError):
+        value = raw.strip()
+    _depth(value, f"--set {key}", len(parts))
+    table = config
+    for i, part in enumerate(parts[:-1]):
+        table = table.setdefault(part.strip(), {})
+        if not isinstance(table, dict):
+            raise ConfigError(f"--set: {'.'.join(parts[:i + 1])} is not a table in the configuration, "
+                              f"received {table!r}")
+    table[parts[-1].strip()] = value
 
 
 def check_tables(config: dict, allowed) -> None:
@@ -186,12 +240,121 @@ def check_section(name: str, section: dict, required=()) -> dict:
     return {k: _value(f"{name}.{k}", spec[k], v) for k, v in section.items()}
 
 
-def check_output(key: str, path, overwrite: bool) -> Path:
-    """Refuse an existing recording unless ``overwrite`` (the CLI's ``--overwrite``) is set."""
+def check_ticks(duration: float, rate: float) -> int:
+    """Ticks of a run of ``duration`` s at ``rate`` Hz, refused above :data:`MAX_TICKS` (before any allocation)."""
+    n = duration * rate
+    if n > MAX_TICKS:
+        raise ConfigError(f"loop.duration: expected at most {MAX_TICKS} ticks (duration x rate), received "
+                          f"{duration:g} s x {rate:g} Hz = {n:.3g}")
+    return max(1, int(round(n)))
+
+
+#: the checks of the [rig] and [source] values the rigs pass to device classes
+_RIG_VALUES = {"channels": ("int", 1, MAX_CHANNELS), "baudrate": ("int", 50, 4_000_000), "seed": ("int", 0, 2**63 - 1),
+               "port": ("str",), "clock": ("choice", ("real", "fake")), "frame_rate": ("float", 0.0, 1e4),
+               "full_scale_kpa": ("float", 0.0, 1e5), "v_max": ("float", 0.0, 1e3), "ack_timeout": ("float", 0.0, 60.0),
+               "write_timeout": ("float", 0.0, 60.0), "plant_kwargs": ("table",), "output_kwargs": ("table",),
+               "reset_kwargs": ("table",), "faults": ("table",), "kind": ("str",), "plant": ("str",),
+               "output": ("str",), "natnet_version": ("version",)}
+_SOURCE_VALUES = {"port": ("int", 0, 65535), "command_port": ("int", 0, 65535), "data_port": ("int", 0, 65535),
+                  "n_outputs": ("int", 1, MAX_OUTPUTS), "rigid_body_id": ("int", 0, 2**31 - 1), "server": ("str",),
+                  "host": ("str",), "local": ("str",), "sender": ("str",), "endpoint": ("str",),
+                  "scale": ("float", 0.0, 1e6), "connect_timeout": ("float", 0.0, 600.0),
+                  "keepalive": ("float", 0.0, 600.0), "max_frame_jump": ("int", 1, 2**31 - 1), "kind": ("str",)}
+_FAULTS = {"delay": ("int", 0, 10_000), "dropout": ("prob",), "nan": ("prob",), "noise": ("float0", 0.0, 1e6),
+           "stalled": ("bool",)}
+
+
+def _checked(key: str, spec: tuple, value):
+    kind = spec[0]
+    if kind == "int":
+        v = integer(key, value, spec[1])
+        if v > spec[2]:
+            raise ConfigError(f"{key}: expected an integer in [{spec[1]}, {spec[2]}], received {value!r}")
+        return v
+    if kind in ("float", "float0", "prob"):
+        lo, hi = (0.0, 1.0) if kind == "prob" else spec[1:]
+        return number(key, value, lo=lo, strict=kind == "float", hi=hi)
+    if kind == "str":
+        return string(key, value)
+    if kind == "bool":
+        return boolean(key, value)
+    if kind == "table":
+        if not isinstance(value, dict):
+            raise ConfigError(f"{key}: expected a table, received {value!r}")
+        return value
+    if kind == "choice":
+        if value not in spec[1]:
+            raise ConfigError(f"{key}: expected one of {list(spec[1])}, received {value!r}")
+        return value
+    if kind == "version":
+        if not isinstance(value, list) or len(value) != 2:
+            raise ConfigError(f"{key}: expected [major, minor], received {value!r}")
+        return [_checked(f"{key}[{i}]", ("int", 0, 99), v) for i, v in enumerate(value)]
+    raise AssertionError(kind)  # pragma: no cover
+
+
+def check_rig_values(config: dict) -> None:
+    """Type and range of every known ``[rig]``, ``[rig.faults]`` and ``[source]`` value (ports in
+    0..65535, at most :data:`MAX_CHANNELS` channels and :data:`MAX_OUTPUTS` outputs), before a
+    device class sees them; unknown keys are left to :func:`softkoop.hardware.build_rig`."""
+    for table, spec in (("rig", _RIG_VALUES), ("source", _SOURCE_VALUES)):
+        cfg = config.get(table, {})
+        if not isinstance(cfg, dict):
+            raise ConfigError(f"{table}: expected a table, received {cfg!r}")
+        for k, v in cfg.items():
+            if k in spec:
+                _checked(f"{table}.{k}", spec[k], v)
+    faults = config.get("rig", {}).get("faults", {})
+    unknown = sorted(set(faults) - set(_FAULTS))
+    if unknown:
+        raise ConfigError(f"rig.faults: unknown keys {unknown}; expected some of {sorted(_FAULTS)}")
+    for k, v in faults.items():
+        _checked(f"rig.faults.{k}", _FAULTS[k], v)
+    src = config.get("source", {})
+    if src.get("kind") in ("udp", "zmq") and "n_outputs" not in src:
+        raise ConfigError(f"source.n_outputs: a {src['kind']!r} source needs the number of outputs, received none")
+
+
+def check_output(key: str, path, overwrite: bool, inputs=(), suffix: str | None = None) -> Path:
+    """The final path of an output, refused when it would be a mistake (before anything is written).
+
+    Parameters
+    ----------
+    key : str
+        The key or option named in a message (``run.output``, ``-o``).
+    path : str or path
+    overwrite : bool
+        An existing file is replaced only with ``overwrite`` (the CLI's ``--overwrite``).
+    inputs : dict, optional
+        ``{key: path}`` of the command's inputs: the output may not resolve to any of them.
+    suffix : str, optional
+        Appended when ``path`` lacks it (``.npz`` for a model), so the check is made on the file
+        that will be written.
+
+    Raises
+    ------
+    ConfigError
+        A ``.json`` name (a recording's sidecar), a folder, a dangling link, a missing folder, one of
+        the inputs, or an existing file without ``overwrite``.
+    """
     p = Path(path)
+    if suffix is not None and p.suffix != suffix:
+        p = p.with_name(p.name + suffix)
     if p.suffix.lower() == ".json":
-        raise ConfigError(f"{key}: expected a database path not ending in .json (the sidecar's name), "
-                          f"received {str(p)!r}")
+        raise ConfigError(f"{key}: expected a path not ending in .json (a recording's sidecar), received {str(p)!r}")
+    if p.is_dir():
+        raise ConfigError(f"{key}: expected a file path, received the folder {str(p)!r}")
+    if p.is_symlink() and not p.exists():
+        raise ConfigError(f"{key}: {str(p)!r} is a link to a missing file; give the file's own path")
+    if not p.parent.is_dir():
+        raise ConfigError(f"{key}: the folder {str(p.parent)!r} of {str(p)!r} does not exist")
+    target = p.resolve()
+    for other, q in dict(inputs).items():
+        q = Path(q)
+        if q.exists() and target == q.resolve():
+            raise ConfigError(f"{key}: {str(p)!r} is also this command's input {other} = {str(q)!r}; "
+                              f"write the output to another file")
     if p.exists() and not overwrite:
         raise ConfigError(f"{key}: {str(p)!r} exists; use --overwrite to replace it")
     return p

@@ -97,25 +97,32 @@ def fit_recordings(paths, realization: str, degree: int, delays: int, *, lam: fl
     return m, res, summary
 
 
-def evaluate_model(model, paths, train_paths=(), read_options: dict | None = None):
-    """Scores (:class:`~softkoop.analysis.evaluation.Score`) of ``model`` on the recordings ``paths``,
-    beside an order-4 state-space model and an ARX model fitted on ``train_paths`` (if given), all
-    under the same history and windows. ``read_options`` go to :func:`read_recordings`."""
+def evaluate_model(model, paths, train_paths=(), read_options: dict | None = None, name: str = "model"):
+    """Scores (:class:`~softkoop.analysis.evaluation.Score`) of ``model`` (labelled ``name``) on the
+    recordings ``paths``, beside an order-4 state-space model and an ARX model fitted on
+    ``train_paths`` (if given), all under the same history and windows. ``read_options`` go to
+    :func:`read_recordings`."""
     from ..analysis.evaluation import score_models
     from ..analysis.metrics import output_range
 
     trials = read_recordings(paths, **(read_options or {}))
-    models = {"model": model}
+    for t in trials:
+        if t.y.shape[1] != model.n_outputs_ or t.u.shape[1] != model.n_inputs_:
+            raise ConfigError(f"recording: {t.meta.get('source', '?')} has {t.y.shape[1]} outputs and "
+                              f"{t.u.shape[1]} inputs; the model {name} expects {model.n_outputs_} outputs and "
+                              f"{model.n_inputs_} inputs")
+    models = {name: model}
     if train_paths:
         from ..baselines import ARX, SubspaceModel
 
         train = read_recordings(train_paths, **(read_options or {}))
-        for name, est in (("state space (order 4)", SubspaceModel(order=4)),
-                          (f"ARX ({max(1, model.n_delays)} delays)", ARX(delays=max(1, model.n_delays)))):
+        d = max(1, int(model.n_delays))
+        for label, est in (("state space (order 4)", SubspaceModel(order=4)),
+                           (f"ARX ({d} delay{'' if d == 1 else 's'})", ARX(delays=d))):
             try:
-                models[name] = est.fit(train)
+                models[label] = est.fit(train)
             except Exception as exc:   # a baseline that cannot be fitted is reported, not fatal
-                log.warning("%s: fit failed: %s", name, exc)
+                log.warning("%s: fit failed: %s", label, exc)
     return trials, score_models(models, trials, y_range=output_range(trials))
 
 

@@ -2,7 +2,10 @@
 minimum-norm solve of (3.13)/(3.17) and the LASSO (3.48) on the Gram matrix with its duality gap."""
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import logging
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
@@ -10,9 +13,33 @@ from scipy.linalg import lapack
 
 from .._validation import check_positive
 
-__all__ = ["lasso_gram", "lasso_gap"]
+__all__ = ["lasso_gram", "lasso_gap", "lasso_options", "LassoOptions"]
 
 log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class LassoOptions:
+    """Defaults of :func:`lasso_gram` inside a :func:`lasso_options` block."""
+
+    tol: float = 1e-10
+    max_iter: int = 1_000_000
+    progress: bool = False
+
+
+_OPTIONS: contextvars.ContextVar[LassoOptions] = contextvars.ContextVar("lasso_options", default=LassoOptions())
+
+
+@contextlib.contextmanager
+def lasso_options(*, tol: float = 1e-10, max_iter: int = 1_000_000, progress: bool = False):
+    """Within the block, every :func:`lasso_gram` call that does not pass ``tol``/``max_iter`` uses these,
+    and shows a progress bar over the output columns when ``progress`` (how ``softkoop fit --tol
+    --max-iter`` reaches the L1 fit of any realization)."""
+    token = _OPTIONS.set(LassoOptions(check_positive("tol", tol), int(max_iter), bool(progress)))
+    try:
+        yield
+    finally:
+        _OPTIONS.reset(token)
 
 
 def _min_norm_solve(G: np.ndarray, R: np.ndarray, rcond: float) -> tuple[np.ndarray, int]:
@@ -92,7 +119,7 @@ def lasso_gap(G: np.ndarray, R: np.ndarray, K: np.ndarray, lam: float) -> np.nda
     return np.where(yy > 0, 2 * np.maximum(gap, 0.0) / np.where(yy > 0, yy, 1.0), 0.0)
 
 
-def lasso_gram(G: np.ndarray, R: np.ndarray, lam: float, *, tol: float = 1e-10, max_iter: int = 1_000_000,
+def lasso_gram(G: np.ndarray, R: np.ndarray, lam: float, *, tol: float | None = None, max_iter: int | None = None,
                return_gap: bool = False) -> np.ndarray | tuple[np.ndarray, float]:
     """LASSO (3.48) from the Gram matrix: ``min_K tr(K^T G K) - 2 tr(R^T K) + lam ||K||_1``.
 
@@ -111,9 +138,9 @@ def lasso_gram(G: np.ndarray, R: np.ndarray, lam: float, *, tol: float = 1e-10, 
     R : ndarray, shape (p, t)
     lam : float
         L1 weight lambda >= 0 on the unnormalized squared error, as in (3.48).
-    tol : float, default 1e-10
+    tol : float, default 1e-10 (or that of :func:`lasso_options`)
         Relative duality gap (see :func:`lasso_gap`) to reach.
-    max_iter : int
+    max_iter : int, default 10^6 (or that of :func:`lasso_options`)
         Coordinate-descent sweeps of the polish.
     return_gap : bool, default False
         Also return the largest relative gap over the columns.
@@ -125,6 +152,9 @@ def lasso_gram(G: np.ndarray, R: np.ndarray, lam: float, *, tol: float = 1e-10, 
         Only with ``return_gap``.
     """
     lam = check_positive("lam", lam, strict=False)
+    opts = _OPTIONS.get()
+    tol = opts.tol if tol is None else tol
+    max_iter = opts.max_iter if max_iter is None else max_iter
     if lam == 0:
         K = _min_norm_solve(G, R, 1e-13)[0]
         return (K, 0.0) if return_gap else K
@@ -137,7 +167,9 @@ def lasso_gram(G: np.ndarray, R: np.ndarray, lam: float, *, tol: float = 1e-10, 
     K = np.zeros((p, t))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)   # degenerate active sets: judged by the gap
-        for j in range(t):
+        from tqdm.auto import tqdm
+
+        for j in tqdm(range(t), disable=not opts.progress, desc="L1 fit", unit="output", leave=False):
             if np.abs(R[:, j]).max() <= lam / 2:                  # zero already satisfies optimality
                 continue
             # lars_path_gram minimizes (1/(2 n))||y - X w||^2 + alpha ||w||_1; n = 1, alpha = lam / 2
