@@ -57,6 +57,29 @@ def test_an_emulated_rig_uses_the_protocols_scale_so_it_tests_the_real_mapping()
             assert rig.firmware.counts.tolist() == [32768, 32768]           # half the counts, not all of them
 
 
+@pytest.mark.timeout(120)
+def test_collect_with_v_max_5_on_an_emulated_rig_never_puts_more_than_5_volts_on_the_dac(tmp_path, monkeypatch):
+    import softkoop.hardware.rigs as rigs
+
+    firmwares = []
+
+    class Watched(FakeFirmware):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            firmwares.append(self)
+
+    monkeypatch.setattr(rigs, "FakeFirmware", Watched)
+    cfg = tmp_path / "emu.toml"
+    cfg.write_text(f'[rig]\nkind = "emulated"\nplant = "FirstOrderLag"\nv_max = 5.0\n[loop]\nrate = 20.0\n'
+                   f'duration = 3.0\n[collect]\noutput = "{(tmp_path / "e.sqlite").as_posix()}"\nramp_time = 0.3\n')
+    assert main(["collect", str(cfg), "--no-progress"]) == 0
+    (fw,) = firmwares
+    held = np.array([counts for _, counts in fw.events], float) * FULL_SCALE / 65535
+    recorded = read_recording(tmp_path / "e.sqlite")["u_app"]
+    assert held.max() > 4.0 and held.max() <= 5.0 + 1e-3                # driven up to the limit, never past it
+    assert np.nanmax(recorded) <= 5.0 and np.nanmax(recorded) > 4.0
+
+
 def test_v_max_above_the_devices_full_scale_is_refused_by_name():
     with pytest.raises(ConfigError, match=r"rig.v_max: expected at most the device's full scale 10 V.*received 12"):
         build_rig(hardware_cfg("/dev/ttyACM0", v_max=12.0))
