@@ -321,20 +321,16 @@ class ControlLoop:
             stopping = mfault
         elif run.consec_err >= s.max_consecutive_errors:
             stopping = Fault.TOO_MANY_ERRORS | (fault & PERSISTENT)
-        recorded, lost = [], []
+        recorded = []
 
         def record(bits):
             if self.recorder is not None:
-                try:
-                    self.recorder.append({
-                        "seq": self.seq, "t_mono": now, "t_wall": wall, "deadline": deadline,
-                        "lateness": late, "skipped": skipped, "meas_age": age,
-                        "frame": None if m is None else m.frame, "miss": int(bool(bits & Fault.DEADLINE_MISS)),
-                        "fault": int(bits), "solve_time": solve_time, "status": ctrl_status,
-                        "u_req": u_req, "u_app": applied, "y": None if m is None else m.y})
-                except (StorageError, OSError) as exc:     # disk full, I/O error: stop, earlier rows kept
-                    log.error("%s", exc)
-                    lost.append(exc)
+                self.recorder.append({
+                    "seq": self.seq, "t_mono": now, "t_wall": wall, "deadline": deadline,
+                    "lateness": late, "skipped": skipped, "meas_age": age,
+                    "frame": None if m is None else m.frame, "miss": int(bool(bits & Fault.DEADLINE_MISS)),
+                    "fault": int(bits), "solve_time": solve_time, "status": ctrl_status,
+                    "u_req": u_req, "u_app": applied, "y": None if m is None else m.y})
             recorded.append(True)
             self.seq += 1
 
@@ -355,12 +351,13 @@ class ControlLoop:
             run.counts.update(f.name for f in Fault if f and f in fault)
             run.lateness.append(late)
             run.solve_times.append(solve_time)
-            record(fault)
-            if lost:
-                stopping |= Fault.STORAGE_ERROR
-                fault |= Fault.STORAGE_ERROR
+            try:
+                record(fault)
+            except (StorageError, OSError) as exc:      # disk full, I/O error: stop, earlier rows kept
+                log.error("%s", exc)
+                stopping, fault = stopping | Fault.STORAGE_ERROR, fault | Fault.STORAGE_ERROR
                 run.counts["STORAGE_ERROR"] += 1
-                message = f"stopped by STORAGE_ERROR at tick {k}: {lost[0]}"
+                message = f"stopped by STORAGE_ERROR at tick {k}: {exc}"
         except KeyboardInterrupt:
             if not recorded:                  # the command may have reached the device: keep its row
                 record(fault | Fault.INTERRUPTED)
