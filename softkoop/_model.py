@@ -26,6 +26,8 @@ Provided by the subclass
         model's ``n_delays`` equals the header's.
 
 Given by the base
+    :meth:`history_needed` (how many past samples the model needs: ``n_delays`` unless a subclass
+    needs more, e.g. a state-space model estimating its initial state),
     :meth:`predict_trajectory` (the only implementation in the package), :meth:`divergence_step`,
     :meth:`save` and :func:`load_model` (``.npz`` + JSON; never pickle), input-range checks.
 
@@ -121,6 +123,22 @@ class DynamicalModel:
     def __init_subclass__(cls, **kw: Any) -> None:
         super().__init_subclass__(**kw)
         _REGISTRY[cls.__name__] = cls
+
+    def history_needed(self, n_outputs: int | None = None) -> int:
+        """Past samples ``(y, u)`` before the current output that the model needs to predict from it.
+
+        The delay embedding's ``n_delays`` here (pykoopman's ``n_consumed_samples``, pykoop's
+        ``n_samples_in() - 1``); a subclass that needs more overrides it (the state-space baselines:
+        the samples that make the initial state observable). ``n_outputs`` is used by such a
+        subclass when it is not fitted yet; the base ignores it.
+
+        Returns
+        -------
+        int
+            ``>= 0``; a controller's :class:`softkoop.mpc.StateHistory` or a rollout's ``history``
+            keeps that many samples.
+        """
+        return check_int("n_delays", int(self.n_delays), 0)
 
     # -- fitted state ---------------------------------------------------------------------------
     def _check_fitted(self) -> None:

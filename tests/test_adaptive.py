@@ -1,10 +1,10 @@
-"""Tests of softkoop.koopman.adaptive (online model adaptation in the loop, thesis Sec. 6.2.2)."""
+"""Tests of softkoop.mpc.adaptive (online model adaptation in the loop, thesis Sec. 6.2.2)."""
 import numpy as np
 import pytest
 
 import softkoop as sk
 from softkoop.data.trajectory import Trajectory
-from softkoop.koopman.adaptive import AdaptiveKoopman, UpdateDecision
+from softkoop.mpc import AdaptiveKoopman, UpdateDecision
 from softkoop.koopman.recursive import RecursiveEDMD
 from softkoop.mpc import KMPC, MPCWeights
 from softkoop.mpc.closed_loop import run_closed_loop
@@ -65,7 +65,7 @@ def test_adaptive_controller_recovers_from_drift_through_set_model():
     assert res.errors[last].mean() < 0.5 * frozen.errors[last].mean()
     assert adaptive.n_swaps_ >= 1 and UpdateDecision.ACCEPTED in [d for _, d in adaptive.decisions_]
     # the running controller holds the accepted matrices (swapped in place, not rebuilt)
-    assert adaptive.controller is frozen_ctrl
+    assert adaptive.inner is frozen_ctrl
     np.testing.assert_allclose(frozen_ctrl.B, adaptive.model_.B_)
     # the identified input gain followed the drift (true late B = 0.5 B)
     n = 2
@@ -139,3 +139,22 @@ def test_adaptive_controller_runs_in_the_hardware_loop_and_swaps_models():
     assert adaptive.n_swaps_ >= 1
     np.testing.assert_allclose(ctrl.B, adaptive.model_.B_)
     np.testing.assert_allclose(adaptive.model_.B_[:2], 0.5 * plant.B, atol=0.1)
+
+
+def test_the_adaptive_controller_lives_in_mpc_and_the_old_path_warns():
+    import importlib
+    import sys
+
+    import softkoop.koopman as koopman
+    from softkoop.mpc import ControllerWrapper
+
+    with pytest.warns(DeprecationWarning, match=r"softkoop.koopman.AdaptiveKoopman moved to softkoop.mpc.adaptive"):
+        assert koopman.AdaptiveKoopman is AdaptiveKoopman
+    sys.modules.pop("softkoop.koopman.adaptive", None)
+    with pytest.warns(DeprecationWarning, match=r"softkoop.koopman.adaptive moved to softkoop.mpc.adaptive"):
+        old = importlib.import_module("softkoop.koopman.adaptive")
+    assert old.UpdateDecision is UpdateDecision
+    plant, model, ctrl, adaptive = _setup()
+    assert isinstance(adaptive, ControllerWrapper)
+    assert adaptive.Ts == ctrl.Ts == pytest.approx(0.1) and adaptive.n_ref == ctrl.n_ref == 2
+    assert not {"horizon", "n_inputs", "output_selection", "u_bounds", "Ts"} & set(vars(adaptive))

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from softkoop.mpc.closed_loop import ClosedLoopResult, run_closed_loop, tracking_error
-from softkoop.mpc import KMPC, MPCWeights, SolveStatus
+from softkoop.mpc import KMPC, ControllerBase, MPCWeights, SolveStatus
 from softkoop.data.references import circle
 
 
@@ -91,7 +91,7 @@ def test_controller_missing_members_is_refused_before_reset():
 
     plant = Integrator()
     with pytest.raises(TypeError, match="controller: expected a softkoop.mpc.Controller.*lacks n_inputs, "
-                                        "observe_applied, reset"):
+                                        "n_ref, output_selection, Ts, observe_applied, reset"):
         run_closed_loop(plant, Half(), np.zeros((5, 2)), progress=False)
 
 
@@ -113,7 +113,7 @@ def test_the_loop_reports_the_applied_input_to_the_controller():
 
 
 def test_a_non_finite_controller_input_is_refused():
-    class Bad:
+    class Bad(ControllerBase):
         horizon, n_inputs = 2, 2
 
         def step(self, y, r):

@@ -26,10 +26,11 @@ from softkoop.hardware import (ControlLoop, FakeClock, FakeFirmware, FakeNatNetS
                                LoopStatus, MonotonicClock, NatNetSource, PlantEmulator, PressureCalibration,
                                Recorder, SerialRegulator, SimRig, build_rig, read_recording)
 from softkoop.hardware.fake_natnet import encode_frame
+from softkoop.mpc import ControllerBase
 from softkoop.systems import FirstOrderLag
 
 
-class Scripted:
+class Scripted(ControllerBase):
     """A Controller whose answer at call ``i`` is ``answers(i)``: a result, or an exception to raise."""
 
     horizon, n_inputs = 3, 2
@@ -151,7 +152,8 @@ HUNG = textwrap.dedent("""
     from types import SimpleNamespace
     from softkoop.hardware import ControlLoop, FakeClock, LoopSettings, SimRig
     from softkoop.systems import FirstOrderLag
-    class Hung:
+    from softkoop.mpc import ControllerBase
+    class Hung(ControllerBase):
         horizon, n_inputs = 1, 2
         def reset(self, u_init=None): pass
         def observe_applied(self, u): pass
@@ -335,7 +337,7 @@ def test_row9_a_pose_outside_the_workspace_is_invalid(natnet):
 
 
 # -- row 12: the command path -------------------------------------------------------------------------------------
-class Hold3V:
+class Hold3V(ControllerBase):
     horizon, n_inputs = 1, 2
 
     def reset(self, u_init=None):

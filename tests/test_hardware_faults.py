@@ -9,9 +9,10 @@ import pytest
 
 from softkoop.hardware.faults import FaultEvent, FaultSchedule, SlowController
 from softkoop.hardware.playback import Playback
+from softkoop.mpc import ControllerBase
 
 
-class _Echo:
+class _Echo(ControllerBase):
     horizon, n_inputs = 2, 2
 
     def __init__(self):
@@ -45,7 +46,7 @@ def test_fault_schedule_applies_each_kind_once_at_its_time():
     time.sleep(0.1)
     assert rig.emulator.tracking_valid and rig.emulator.stalled   # invalid ends, the open-ended stall does not
     ctrl.observe_applied(np.zeros(2))
-    assert len(ctrl.controller.applied) == 1
+    assert len(ctrl.inner.applied) == 1
     sched.cancel()
     with pytest.raises(ValueError, match="kind"):
         FaultEvent(1.0, "meteor")

@@ -14,6 +14,7 @@ from softkoop.hardware import (ControlLoop, FakeClock, FakeFirmware, FakeNatNetS
                                HardwareFault, LoopSettings, LoopStatus, MonotonicClock, NatNetSource,
                                PlantEmulator, PressureCalibration, Recorder, SafetyFilter, SerialRegulator,
                                SimRig, to_trajectories, Watchdog)
+from softkoop.mpc import ControllerBase
 from softkoop.systems import FirstOrderLag
 
 
@@ -29,7 +30,7 @@ class Result:
     solve_time: float
 
 
-class PController:
+class PController(ControllerBase):
     """u = 10 y_ref (feed-forward) + gain (y_ref - y); the plan adds 0.01 V per step so shifts are visible.
 
     ``script`` maps a call index to an action: a number of real seconds to sleep, "raise", "sigint",

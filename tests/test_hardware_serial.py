@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import serial
 
+from softkoop.mpc import ControllerBase
 from softkoop.hardware import (ControlLoop, FakeClock, FakeFirmware, Fault, LoopSettings, LoopStatus,
                                PressureCalibration, SerialRegulator, SimRig)
 from softkoop.hardware.protocol import (ACK, CMD_SET, FrameParser, counts_to_volts, crc16, encode_ack,
@@ -155,7 +156,7 @@ def test_disconnect_raises_on_write_and_safe_state_never_raises(regulator, firmw
     regulator.close()
 
 
-class _Hold:
+class _Hold(ControllerBase):
     horizon, n_inputs = 1, 3
 
     def reset(self, u_init=None):

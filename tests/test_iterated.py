@@ -127,7 +127,7 @@ def test_recorded_plans_are_compared_with_the_nlp_on_the_same_steps():
         np.testing.assert_allclose(rec.records[3][0], rec.records[3][0])
         np.testing.assert_allclose(rec.records[1][1], rec.records[0][3][0])     # u_prev = last applied
         recs[name] = rec
-    nlp = bilinear_nlp(recs["iterated"].controller, solver_options={"ipopt.tol": 1e-12}, max_iter=500)
+    nlp = bilinear_nlp(recs["iterated"].inner, solver_options={"ipopt.tol": 1e-12}, max_iter=500)
     g_it = nlp_cost_gaps(recs["iterated"], nlp, [0, 3, 7])
     g_kb = nlp_cost_gaps(recs["kbmpc"], nlp, [0, 3, 7])
     # never worse than the cold-started NLP; where both reach the same local optimum, equal

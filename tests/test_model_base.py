@@ -153,3 +153,19 @@ def test_file_round_trip_keeps_ts_history_and_ranges(tmp_path):
     np.testing.assert_array_equal(back.y_range_, model.y_range_)
     np.testing.assert_array_equal(back.u_range_, model.u_range_)
     assert sk.load_model is load_model
+
+
+def test_every_model_answers_history_needed_on_the_base():
+    rng = np.random.default_rng(0)
+    data = Trajectory(0.1 * np.arange(120), rng.normal(size=(120, 2)), rng.normal(size=(120, 1)))
+    assert Integrator().history_needed() == 1                       # the base: n_delays
+    assert sk.LinearKoopman(sk.Monomials(1), n_delays=3).history_needed() == 3
+    assert ARX(delays=2).history_needed() == 2
+    # a state-space model: the samples that make its initial state observable, ceil(order / n) - 1
+    assert SubspaceModel(order=5, block_rows=5).fit(data).history_needed() == 2
+    assert SubspaceModel(order=4).history_needed(n_outputs=1) == 3
+    from softkoop.mpc import StateHistory
+
+    model = sk.LinearKoopman(sk.Monomials(1), n_delays=2).fit(data)
+    h = StateHistory.for_model(model)
+    assert (h.n, h.m, h.d, h.n_x) == (2, 1, 2, 2 + 3 * 2)

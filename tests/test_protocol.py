@@ -94,5 +94,31 @@ def test_check_controller_names_what_is_missing():
 
     assert not isinstance(StepOnly(), Controller)
     with pytest.raises(TypeError, match="ctl: expected a softkoop.mpc.Controller .* StepOnly lacks horizon, "
-                                        "n_inputs, observe_applied, reset"):
+                                        "n_inputs, n_ref, output_selection, Ts, observe_applied, reset"):
         check_controller(StepOnly(), "ctl")
+
+
+def test_contract_members_have_defaults_in_one_base_and_wrappers_delegate_through_one_mechanism(controllers):
+    from softkoop.hardware.playback import Playback
+    from softkoop.mpc import ControllerBase, ControllerWrapper
+
+    play = Playback(np.zeros((4, 2)))
+    assert isinstance(play, ControllerBase) and check_controller(play) is play
+    assert (play.n_ref, play.output_selection, play.Ts) == (None, None, None)
+    kl = controllers["KLMPC"]
+    assert isinstance(kl, ControllerWrapper)
+    # nothing forwarded by hand: the contract members are the inner controller's, read through
+    assert not {"horizon", "n_inputs", "n_ref", "output_selection", "Ts", "u_bounds"} & set(vars(kl))
+    assert (kl.horizon, kl.n_ref, kl.Ts) == (kl.inner.horizon, kl.inner.n_ref, kl.inner.Ts)
+    assert kl.output_selection is kl.inner.output_selection
+    with pytest.raises(AttributeError, match=r"KLMPC \(wrapping KMPC\) has no attribute 'nonsense'"):
+        kl.nonsense
+
+    class Plain(ControllerWrapper):
+        pass
+
+    wrapped = Plain(controllers["KMPC"])
+    out = run_closed_loop(Plant2(), wrapped, np.tile([0.1, -0.1], (6, 1)), progress=False)
+    assert out.trajectory.u.shape == (6, 2) and wrapped.last_result is controllers["KMPC"].last_result
+    with pytest.raises(TypeError, match="controller: expected a softkoop.mpc.Controller .* object lacks horizon"):
+        Plain(object())

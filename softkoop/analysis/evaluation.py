@@ -122,8 +122,8 @@ def _n_delays(model: Any) -> int:
 
 
 def _needed(model: Any, n_outputs: int | None) -> int:
-    """Past samples ``model`` needs: its ``n_delays``, or for a state-space model the samples that make
-    its initial state observable (``history_needed``)."""
+    """Past samples ``model`` needs (:meth:`softkoop.DynamicalModel.history_needed`; ``n_delays`` for
+    another object)."""
     need = getattr(model, "history_needed", None)
     return max(_n_delays(model), int(need(n_outputs)) if callable(need) else 0)
 

@@ -21,26 +21,25 @@ import threading
 import time
 from dataclasses import dataclass
 
+from ..mpc.protocol import ControllerWrapper
+
 __all__ = ["FaultEvent", "FaultSchedule", "SlowController"]
 
 KINDS = ("stall", "invalid", "drop_ack", "corrupt_ack", "overrun", "late_wakeup")
 
 
-class SlowController:
-    """Wrap a controller; :meth:`stall_next` makes its next ``step`` sleep first (a solver overrun)."""
+class SlowController(ControllerWrapper):
+    """Wrap a controller (kept as ``inner``); :meth:`stall_next` makes its next ``step`` sleep first
+    (a solver overrun)."""
 
     def __init__(self, controller):
-        from ..mpc.protocol import check_controller
-
-        self.controller = check_controller(controller)
-        self.horizon = controller.horizon
-        self.n_inputs = controller.n_inputs
+        super().__init__(controller)
         self._delay = 0.0
 
     def reset(self, u_init=None) -> None:
         """Cancel a pending stall and reset the wrapped controller (``u_init (m,)`` in V, optional)."""
         self._delay = 0.0
-        self.controller.reset(u_init)
+        self.inner.reset(u_init)
 
     def stall_next(self, seconds: float) -> None:
         """Make the next :meth:`step` sleep ``seconds`` s (real time) before it solves."""
@@ -57,11 +56,7 @@ class SlowController:
         if self._delay > 0:
             d, self._delay = self._delay, 0.0
             time.sleep(d)
-        return self.controller.step(y, reference)
-
-    def observe_applied(self, u) -> None:
-        """Pass the applied input ``u (m,)`` (V) on to the wrapped controller."""
-        self.controller.observe_applied(u)
+        return self.inner.step(y, reference)
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._validation import as_matrix, check_int
+from ..mpc.protocol import ControllerBase
 
 __all__ = ["Playback", "PlaybackStatus", "PlaybackResult"]
 
@@ -32,7 +33,7 @@ class PlaybackResult:
     solve_time: float = 0.0
 
 
-class Playback:
+class Playback(ControllerBase):
     """Apply ``u[k]`` at tick ``k`` (the last row is held after the end); a :class:`softkoop.mpc.Controller`.
 
     Parameters

@@ -4,7 +4,8 @@
 - :mod:`.reduction`: SVD basis reduction (3.56-3.58) and the PCA projection of the state (``reduce=``)
 - :mod:`.regression`: chunked Gram accumulation, least squares, LASSO (3.48), duplicate columns
 - :mod:`.solvers`: the dense solves behind it (pivoted Cholesky, minimum norm, LASSO by LARS + duality gap)
-- :mod:`.recursive`, :mod:`.adaptive`: recursive EDMD with forgetting, online adaptation (Sec. 6.2.2)
+- :mod:`.recursive`: recursive EDMD with forgetting (Sec. 6.2.2; the adaptive controller around it is
+  :class:`softkoop.mpc.AdaptiveKoopman`)
 - :mod:`.distributed`: the same fits on a ``dask.distributed`` cluster, and parameter sweeps
 
 - :class:`LinearKoopman`: ``z+ = A z + B u``, ``y = C z`` (Algorithm 1)
@@ -20,10 +21,26 @@ from .lifting import Lift, LiftSizeError, Monomials, svd_reduce
 from .reduction import ProjectedLift, pca_projection
 from .nonlinear import ContinuousKoopman, LogarithmError, NonlinearKoopman, generator
 from .regression import GramAccumulator
-from . import adaptive, distributed, recursive
+from . import distributed, recursive
 from .recursive import RecursiveEDMD
-from .adaptive import AdaptiveKoopman, UpdateDecision
 
-__all__ = ["lifting", "reduction", "regression", "solvers", "distributed", "recursive", "adaptive", "Lift", "LiftSizeError", "ProjectedLift", "pca_projection",
+__all__ = ["lifting", "reduction", "regression", "solvers", "distributed", "recursive", "Lift", "LiftSizeError", "ProjectedLift", "pca_projection",
            "DynamicalModel", "ModelFileError", "ExtrapolationError", "LiftedOverflowError", "Monomials", "svd_reduce", "GramAccumulator", "KoopmanModel", "LinearKoopman", "BilinearKoopman", "NonlinearKoopman", "ContinuousKoopman",
-           "LogarithmError", "generator", "load_model", "RecursiveEDMD", "AdaptiveKoopman", "UpdateDecision"]
+           "LogarithmError", "generator", "load_model", "RecursiveEDMD"]
+
+# Names that moved out of softkoop.koopman: still reachable one release, with a DeprecationWarning.
+_MOVED = {"AdaptiveKoopman": "softkoop.mpc.adaptive", "UpdateDecision": "softkoop.mpc.adaptive",
+          "adaptive": "softkoop.mpc.adaptive"}
+
+
+def __getattr__(name: str):
+    if name in _MOVED:
+        import importlib
+        import warnings
+
+        new = _MOVED[name]
+        warnings.warn(f"softkoop.koopman.{name} moved to {new}{'' if new.endswith(name) else '.' + name}",
+                      DeprecationWarning, stacklevel=2)
+        module = importlib.import_module(new)
+        return module if new.endswith(name) else getattr(module, name)
+    raise AttributeError(f"module 'softkoop.koopman' has no attribute {name!r}")

@@ -2,8 +2,9 @@
 
 Each is a receding-horizon controller (a :class:`softkoop.mpc.Controller`) around one inner
 :class:`softkoop.mpc.KMPC` / :class:`softkoop.mpc.KBMPC` built once on the load-aware model at the
-initial load, ``A(w), B`` (and ``H(w)``). The inner controller keeps the delay history
-(:class:`softkoop.mpc._history.StateHistory`) and lifts the state with the base lift ``g``. When
+initial load, ``A(w), B`` (and ``H(w)``), and a :class:`softkoop.mpc.ControllerWrapper` of it (every
+member it does not set is the inner controller's). The inner controller keeps the delay history
+(:class:`softkoop.mpc.StateHistory`) and lifts the state with the base lift ``g``. When
 the observer's estimate changes (every ``N_e`` steps at most) the new matrices go to the inner
 controller's :meth:`~softkoop.mpc.KMPC.set_model`, which updates the condensed QP and keeps the
 DAQP workspace and warm start (earlier versions rebuilt the inner controller, 1-15 ms).
@@ -20,13 +21,13 @@ from typing import Any
 import numpy as np
 
 from .._validation import as_vector
-from ..mpc import KBMPC, KMPC, MPCResult, MPCWeights
+from ..mpc import KBMPC, KMPC, ControllerWrapper, MPCResult, MPCWeights
 from .observer import LoadObserver
 
 __all__ = ["KLMPC", "KLBMPC"]
 
 
-class KLMPC:
+class KLMPC(ControllerWrapper):
     """Koopman MPC with loading (Algorithm 8 on a :class:`~softkoop.loads.LoadedLinearKoopman`).
 
     Parameters
@@ -87,16 +88,10 @@ class KLMPC:
         self.estimating = observer is not None
         mats = model.matrices(self._w_init)
         extra = {"H": mats[2]} if self._bilinear else {}
-        self.inner = self._inner.from_matrices(
-            mats[0], mats[1], model.C_, horizon, weights, **extra, lift=model.lift_, n_delays=model.n_delays,
+        super().__init__(self._inner.from_matrices(
+            mats[0], mats[1], model.C_, horizon, weights, **extra, lift=model.lift_, n_delays=model.history_needed(),
             embed=getattr(model, "embed", None), Ts=model.Ts_, output_selection=output_selection,
-            u_bounds=u_bounds, constraints=constraints, solver_settings=solver_settings)
-        self.horizon = self.inner.horizon
-        self.n_inputs = self.inner.n_inputs
-        self.n_outputs = int(model.n_outputs_)
-        self.output_selection = self.inner.output_selection
-        self.u_bounds = self.inner.u_bounds
-        self.Ts = self.inner.Ts
+            u_bounds=u_bounds, constraints=constraints, solver_settings=solver_settings))
         self.w = np.array(self._w_init, dtype=float)
         self.n_rebuilds, self.rebuild_time = 0, 0.0
         self.reset()
@@ -162,11 +157,6 @@ class KLMPC:
         u = as_vector("u", u, self.n_inputs)
         self.inner.observe_applied(u)
         self._u_applied = u.copy()
-
-    @property
-    def last_result(self) -> MPCResult | None:
-        """The latest step's result, or ``None`` before the first."""
-        return self.inner.last_result
 
 
 class KLBMPC(KLMPC):

@@ -8,10 +8,9 @@ import warnings
 
 import numpy as np
 
-from .._validation import as_vector
-
-from .._validation import check_int, check_positive
+from .._validation import as_vector, check_int, check_positive
 from ._history import StateHistory
+from .protocol import ControllerBase
 from .cost import MPCWeights, check_u_bounds
 from .result import LazyMPCResult, MPCFallbackWarning, MPCResult, SolveStatus
 
@@ -20,7 +19,7 @@ __all__ = ["RecedingHorizon"]
 log = logging.getLogger("softkoop.mpc")
 
 
-class RecedingHorizon:
+class RecedingHorizon(ControllerBase):
     """Base class; subclasses call :meth:`_init_common` and implement ``step``."""
 
     horizon: int

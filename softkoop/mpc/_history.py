@@ -6,6 +6,11 @@ A model with ``d`` delays steps the snapshot state
 in the second case this helper keeps the last ``d + 1`` outputs and the last ``d`` applied inputs.
 Before ``d`` steps have passed the history is filled with the first output and the initial input
 (the plant at rest).
+
+This is the one history convention of the package: K-MPC, K-BMPC and K-NMPC keep one through their
+common base, KL-MPC through its inner controller, and the adaptive controller
+(:class:`softkoop.mpc.AdaptiveKoopman`) forms its snapshot pairs from one. Its length is what the model
+answers to :meth:`~softkoop.DynamicalModel.history_needed` (:meth:`StateHistory.for_model`).
 """
 from __future__ import annotations
 
@@ -36,6 +41,11 @@ class StateHistory:
         self._embed = embed
         self._y: np.ndarray | None = None
         self._u = np.zeros((n_delays, m))
+
+    @classmethod
+    def for_model(cls, model, embed: Callable | None = None) -> "StateHistory":
+        """The history a fitted ``model`` needs: ``n_outputs_``, ``n_inputs_`` and ``history_needed()`` delays."""
+        return cls(int(model.n_outputs_), int(model.n_inputs_), int(model.history_needed()), embed)
 
     def reset(self, u_init: np.ndarray | None = None) -> None:
         """Forget the output history; the input history becomes ``u_init`` (default zeros)."""

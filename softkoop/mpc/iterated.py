@@ -33,7 +33,9 @@ import numpy as np
 from .._validation import check_int, check_positive
 from .condensed import ltv_prediction
 from .cost import MPCWeights, reference_window
+from ._history import StateHistory
 from .kbmpc import KBMPC
+from .protocol import ControllerWrapper
 from .result import MPCResult, SolveStatus
 
 __all__ = ["IteratedKBMPC", "bilinear_cost", "bilinear_nlp", "PlanRecorder", "nlp_cost_gaps", "run_with_nlp_gaps"]
@@ -255,8 +257,8 @@ def bilinear_nlp(controller: Any, **knmpc_kw: Any) -> Any:
                                u_bounds=controller.u_bounds, **kw)
 
 
-class PlanRecorder:
-    """Controller wrapper that records, at every step, the lifted state, the previous input, the
+class PlanRecorder(ControllerWrapper):
+    """Controller wrapper (of ``inner``) that records, at every step, the lifted state, the previous input, the
     reference window and the returned plan (to compare plans with an NLP on the same steps).
 
     Parameters
@@ -270,20 +272,13 @@ class PlanRecorder:
     """
 
     def __init__(self, controller: Any) -> None:
-        from ._history import StateHistory
-
-        self.controller = controller
-        self.horizon, self.n_inputs = controller.horizon, controller.n_inputs
+        super().__init__(controller)
         self._lift = getattr(controller, "_lift", None)
         self._hist = StateHistory(controller.n_outputs, controller.n_inputs, controller.n_delays)
         self.records: list[tuple] = []
 
-    @property
-    def output_selection(self) -> Any:
-        return getattr(self.controller, "output_selection", None)
-
     def reset(self, u_init: Any = None) -> None:
-        self.controller.reset(u_init)
+        self.inner.reset(u_init)
         u0 = np.zeros(self.n_inputs) if u_init is None else np.asarray(u_init, dtype=float)
         self._hist.reset(u0)
         self._u_prev = u0.copy()
@@ -291,14 +286,14 @@ class PlanRecorder:
     def step(self, y: Any, reference: Any) -> MPCResult:
         x = self._hist.state(np.asarray(y, dtype=float))
         z0 = x if self._lift is None else np.asarray(self._lift(x), dtype=float)
-        res = self.controller.step(y, reference)
+        res = self.inner.step(y, reference)
         self.records.append((z0, self._u_prev.copy(), np.array(reference, dtype=float), np.array(res.u_plan)))
         self._hist.record_input(res.u)
         self._u_prev = np.array(res.u, dtype=float)
         return res
 
     def observe_applied(self, u: Any) -> None:
-        self.controller.observe_applied(u)
+        self.inner.observe_applied(u)
         self._hist.replace_last_input(np.asarray(u, dtype=float))
         self._u_prev = np.asarray(u, dtype=float).copy()
 
@@ -307,7 +302,7 @@ def nlp_cost_gaps(recorder: PlanRecorder, nlp: Any, steps: Any) -> np.ndarray:
     """Relative gap ``(J_plan - J_nlp) / J_nlp`` of the exact bilinear cost of the recorded plans at
     ``steps`` (indices into ``recorder.records``) over the NLP's optimum from the same lifted state,
     previous input and reference (the NLP is reset at each, so it is cold-started); shape (k,)."""
-    ctrl = recorder.controller
+    ctrl = recorder.inner
     gaps = []
     for k in steps:
         z0, u_prev, r, U = recorder.records[k]

@@ -3,6 +3,11 @@
 :func:`softkoop.mpc.run_closed_loop` (simulation) and :class:`softkoop.hardware.ControlLoop` (a rig)
 both drive a :class:`Controller`; :func:`check_controller` is what they call at the door, so a
 controller missing part of the contract is refused before any plant or rig is touched.
+
+:class:`ControllerBase` gives the contract's data members their defaults (a controller of one's own
+subclasses it and sets what it knows); :class:`ControllerWrapper` is the one way a controller wraps
+another (the adaptive controller, the load-aware KL-MPC, test and fault-staging wrappers): every member
+the wrapper does not set itself is the inner controller's.
 """
 from __future__ import annotations
 
@@ -13,7 +18,7 @@ import numpy as np
 from .._validation import check_members
 from .result import MPCResult
 
-__all__ = ["Controller", "check_controller"]
+__all__ = ["Controller", "ControllerBase", "ControllerWrapper", "check_controller"]
 
 
 @runtime_checkable
@@ -26,10 +31,21 @@ class Controller(Protocol):
         Number of reference rows the controller wants per step (``Nh``).
     n_inputs : int
         Number of inputs ``m`` of the plan.
+    n_ref : int or None
+        Number of reference columns per row (the tracked outputs); ``None`` when not fixed.
+    output_selection : ndarray (n_ref, n) or None
+        ``C_ref``, the tracked outputs ``C_ref y``; ``None`` means all outputs.
+    Ts : float or None
+        Sampling period in s the controller was built for (its model's ``Ts_``); ``None`` when unknown.
+        Loops refuse a rate or a plant that disagrees by more than 1 %
+        (:class:`softkoop.data.SampleTimeError`).
     """
 
     horizon: int
     n_inputs: int
+    n_ref: int | None
+    output_selection: np.ndarray | None
+    Ts: float | None
 
     def step(self, y: np.ndarray, reference: np.ndarray | None) -> MPCResult:
         """One control step.
@@ -56,7 +72,60 @@ class Controller(Protocol):
         ...
 
 
-_REQUIRED = ("horizon", "n_inputs", "step", "observe_applied", "reset")
+_REQUIRED = ("horizon", "n_inputs", "n_ref", "output_selection", "Ts", "step", "observe_applied", "reset")
+
+
+class ControllerBase:
+    """Defaults of the :class:`Controller` data members: ``n_ref``, ``output_selection`` and ``Ts`` None.
+
+    A subclass sets ``horizon`` and ``n_inputs`` and implements ``step``, ``observe_applied`` and ``reset``.
+    """
+
+    n_ref: int | None = None
+    output_selection: np.ndarray | None = None
+    Ts: float | None = None
+
+
+class ControllerWrapper:
+    """Base of a controller that wraps another (``inner``, checked against :class:`Controller`).
+
+    Every attribute the wrapper does not set itself is read from ``inner`` (``horizon``, ``n_inputs``,
+    ``n_ref``, ``output_selection``, ``Ts``, ``u_bounds``, ``last_result``, ...), so a wrapper meets the
+    contract without forwarding members one by one. ``step``, ``observe_applied`` and ``reset`` pass
+    through to ``inner``; a subclass overrides those it changes.
+
+    Parameters
+    ----------
+    inner : Controller
+    name : str
+        Argument name used in the message when ``inner`` lacks part of the contract.
+    """
+
+    inner: Any
+
+    def __init__(self, inner: Any, name: str = "controller") -> None:
+        self.inner = check_controller(inner, name)
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "inner" or (name.startswith("__") and name.endswith("__")):
+            raise AttributeError(name)
+        try:
+            return getattr(self.inner, name)
+        except AttributeError:
+            raise AttributeError(f"{type(self).__name__} (wrapping {type(self.inner).__name__}) has no "
+                                 f"attribute {name!r}") from None
+
+    def step(self, y: Any, reference: Any) -> MPCResult:
+        """The inner controller's step."""
+        return self.inner.step(y, reference)
+
+    def observe_applied(self, u: Any) -> None:
+        """Pass the applied input ``u (m,)`` on to the inner controller."""
+        self.inner.observe_applied(u)
+
+    def reset(self, u_init: Any = None) -> None:
+        """Reset the inner controller (``u_init (m,)``, optional)."""
+        self.inner.reset(u_init)
 
 
 def check_controller(controller: Any, name: str = "controller") -> Controller:
