@@ -127,5 +127,81 @@ def test_a_non_finite_controller_input_is_refused():
         def reset(self, u_init=None):
             pass
 
-    with pytest.raises(ValueError, match="controller result u at step 0: expected finite values"):
+    with pytest.raises(ValueError, match=r"controller: step 0: result.u: expected 2 finite real values, received 1 NaN or infinite entries"):
         run_closed_loop(Integrator(), Bad(), np.zeros((5, 2)), progress=False)
+
+
+@pytest.mark.parametrize("u, why", [
+    (np.array([1.0 + 1j, 0.0]), "ndarray of dtype complex128"),
+    (np.array([True, False]), "ndarray of dtype bool"),
+    (None, "None"),
+    (np.zeros(3), r"shape \(3,\)"),
+    ([np.inf, 0.0], "1 NaN or infinite entries"),
+])
+def test_one_command_check_in_both_loops(u, why):
+    """run_closed_loop raises and the hardware loop records the same reason (softkoop.mpc.protocol.check_command)."""
+    from softkoop.hardware import FakeClock, LoopSettings, SimRig
+    from softkoop.hardware._plan import check_result
+    from softkoop.hardware.loop import ControlLoop
+    from softkoop.mpc.protocol import check_command
+    from softkoop.systems import FirstOrderLag
+    from types import SimpleNamespace
+
+    assert check_command(u, 2)[0] is None
+    assert check_command([1, 2], 2)[0].dtype == np.float64 and check_command([1, 2], 2)[1] is None
+
+    class Answers(ControllerBase):
+        horizon, n_inputs = 2, 2
+
+        def step(self, y, r):
+            return SimpleNamespace(u=u, status=SolveStatus.OPTIMAL, solve_time=0.0)
+
+        def observe_applied(self, v):
+            pass
+
+        def reset(self, u_init=None):
+            pass
+
+    expected = rf"result.u: expected 2 finite real values, received {why}"
+    with pytest.raises(ValueError, match=rf"controller: step 0: {expected}"):
+        run_closed_loop(Integrator(), Answers(), np.zeros((5, 2)), progress=False)
+    assert check_result(Answers().step(None, None), 2)[3] is not None
+    clock = FakeClock()
+    rig = SimRig(FirstOrderLag(), clock)
+    loop = ControlLoop(20.0, rig.output, rig.source, Answers(), clock=clock, reference=np.zeros((5, 2)),
+                       settings=LoopSettings(watchdog_thread=False, threaded_controller=False))
+    with loop:
+        rep = loop.run(n_ticks=2)
+    assert rep.faults["CMD_INVALID"] == 2
+    import re
+    assert re.search(rf"last invalid answer: {expected}", rep.message)
+
+
+def test_one_reference_window_for_the_mpc_the_hardware_loop_and_playback():
+    from softkoop.data.tracking import window
+    from softkoop.hardware import FakeClock, LoopSettings, Playback, SimRig
+    from softkoop.hardware.loop import ControlLoop
+    from softkoop.systems import FirstOrderLag
+
+    ref = np.arange(10.0).reshape(5, 2)
+    np.testing.assert_array_equal(window(ref, 3, 3), ref[[4, 4, 4]])
+    np.testing.assert_array_equal(window(ref, 3, 3, lead=0), ref[[3, 4, 4]])
+    play = Playback(ref, horizon=3)
+    np.testing.assert_array_equal(play.window(3), window(ref, 3, 3, lead=0))
+    with pytest.raises(ValueError, match="lead: expected an integer >= 0"):
+        window(ref, 0, 2, lead=-1)
+    clock = FakeClock()
+    rig = SimRig(FirstOrderLag(), clock)
+    loop = ControlLoop(20.0, rig.output, rig.source, play, clock=clock, reference=ref,
+                       settings=LoopSettings(watchdog_thread=False, threaded_controller=False, horizon=3))
+    np.testing.assert_array_equal(loop._window(2), window(ref, 2, 3))
+
+
+def test_one_tracking_error_for_runs_and_metrics():
+    from softkoop.analysis.metrics import mean_euclidean_error
+
+    y, r = np.array([[3.0, 4.0], [0.0, 0.0]]), np.array([[0.0, 0.0], [0.0, 1.0]])
+    assert mean_euclidean_error(y, r) == pytest.approx(np.mean(tracking_error(y, r))) == pytest.approx(3.0)
+    assert mean_euclidean_error(y, [[np.inf, 0.0], [0.0, 0.0]]) == np.inf      # a diverged prediction
+    with pytest.raises(ValueError, match="reference: expected finite values"):
+        tracking_error(y, [[np.inf, 0.0], [0.0, 0.0]])

@@ -9,7 +9,7 @@ import pytest
 
 from softkoop.hardware.faults import FaultEvent, FaultSchedule, SlowController
 from softkoop.hardware.playback import Playback
-from softkoop.mpc import ControllerBase
+from softkoop.mpc import ControllerBase, MPCResult, SolveStatus
 
 
 class _Echo(ControllerBase):
@@ -57,6 +57,8 @@ def test_playback_hands_out_rows_by_tick_index():
     p = Playback(u, horizon=3)
     assert np.array_equal(p.window(4), u[[4, 5, 5]])
     res = p.step(None, p.window(2))
-    assert np.array_equal(res.u, u[2]) and res.u_plan.shape == (3, 2) and res.status.name == "OPTIMAL"
+    assert np.array_equal(res.u, u[2]) and res.u_plan.shape == (3, 2)
+    assert type(res) is MPCResult and res.status is SolveStatus.OPTIMAL and res.solve_time == 0.0
+    assert isinstance(p, ControllerBase) and (p.n_ref, p.output_selection, p.Ts) == (None, None, None)
     with pytest.raises(ValueError, match="u"):
         Playback(np.arange(3.0))

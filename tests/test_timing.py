@@ -92,10 +92,10 @@ def test_control_loop_takes_its_rate_from_the_controller_and_refuses_a_mismatch(
     assert loop.rate == pytest.approx(12.0) and loop.period == pytest.approx(1 / 12)
     assert ControlLoop(12.05, rig.output, rig.source, ctrl, None, rig.clock).rate == 12.05   # 0.4 %
     with pytest.raises(SampleTimeError, match=r"ControlLoop\(rate=24\) = 0.0416667 s \(24 Hz\); "
-                                              r"controller.Ts of the KMPC = 0.0833333 s \(12 Hz\)"):
+                                              r"KMPC.Ts = 0.0833333 s \(12 Hz\)"):
         ControlLoop(24, rig.output, rig.source, ctrl, None, rig.clock)
     bare = KMPC.from_matrices(np.eye(2), np.eye(2), np.eye(2), 5)          # no model, no Ts
     assert ControlLoop(24, rig.output, rig.source, bare, None, rig.clock).rate == 24.0
-    with pytest.raises(ValueError, match=r"rate: expected a loop rate in Hz, or a controller with a sampling "
-                                         r"period Ts, received rate=None and KMPC.Ts = None"):
+    with pytest.raises(ValueError, match=r"rate: expected a loop rate in Hz or a sampling period to take it from, "
+                                         r"received rate=None and KMPC.Ts = None"):
         ControlLoop(None, rig.output, rig.source, bare, None, rig.clock)

@@ -14,6 +14,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .._validation import as_matrix, as_vector
+from ..data.tracking import tracking_error
 
 __all__ = ["rmse", "nrmse", "nrmse_summary", "output_range", "mean_euclidean_error", "normalized_error"]
 
@@ -93,9 +94,10 @@ def nrmse_summary(per_output: Any) -> tuple[float, float]:
 
 
 def mean_euclidean_error(y: Any, y_ref: Any) -> float:
-    """Mean Euclidean distance between rows (4.18); same units as y."""
+    """Mean Euclidean distance between rows (4.18, :func:`softkoop.data.tracking.tracking_error`);
+    same units as y. A non-finite ``y_ref`` (a diverged prediction) gives ``inf``."""
     y, y_ref = _pair(y, y_ref, "y_ref")
-    return float(np.mean(np.linalg.norm(y - y_ref, axis=1)))
+    return float(np.mean(tracking_error(y, y_ref, finite=False)))
 
 
 def normalized_error(y: Any, y_hat: Any, y_zero: Any) -> float:

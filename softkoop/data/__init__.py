@@ -9,7 +9,8 @@
 :mod:`.snapshots`      delay embedding (3.18), snapshot pairs, filters, measurement noise
 :mod:`.filters`        the moving-average processing of Sec. 3.3.2 (``thesis_filter``)
 :mod:`.datasets`       the thesis's public data files: local copy, cache or checksummed download
-:mod:`.references`     reference trajectories (block M, circles, stars, files) and MPC windows
+:mod:`.references`     reference trajectories (block M, circles, stars, files)
+:mod:`.tracking`       the reference window a controller sees, and the tracking error (4.18)
 =====================  ==========================================================================
 
 Samples are rows everywhere: one trajectory is ``(T, n)`` outputs and ``(T, m)`` inputs, several
@@ -17,14 +18,14 @@ trajectories are a list, and ``u[k]`` is held from ``t[k]`` to ``t[k+1]``. The s
 attributes (``softkoop.data.collect.collect``); only names that are unambiguous across them are
 re-exported here.
 """
-from . import collect, datasets, filters, inputs, references, snapshots, timing, trajectory
+from . import collect, datasets, filters, inputs, references, snapshots, timing, tracking, trajectory
 from .collect import run_trial
 from .inputs import RampAndHold, Sinusoids
 from .references import Reference
 from .snapshots import SnapshotPairs, snapshot_pairs
-from .timing import SampleTimeError, common_sample_time, sample_time
+from .timing import SampleTimeError, common_sample_time, loop_rate, sample_time
 from .trajectory import Trajectory, as_trajectories
 
-__all__ = ["collect", "datasets", "filters", "inputs", "references", "snapshots", "timing", "trajectory", "Trajectory",
+__all__ = ["collect", "datasets", "filters", "inputs", "references", "snapshots", "timing", "tracking", "trajectory", "Trajectory",
            "as_trajectories", "RampAndHold", "Sinusoids", "run_trial", "SnapshotPairs", "snapshot_pairs",
-           "Reference", "SampleTimeError", "sample_time", "common_sample_time"]
+           "Reference", "SampleTimeError", "sample_time", "common_sample_time", "loop_rate"]

@@ -12,7 +12,8 @@ Thesis tasks: Ch. 4.2 -- a block letter M over 15 s, 3-link arm, Ts = 0.05 s (:f
 Ch. 4.3.5 -- Pacman 90 s, star 120 s, block M 180 s on the laser board, Ts = 0.083 s
 (``from_mat("pacman", 0.083)`` etc.); Ch. 5.3 -- a 3-D circle of 200 mm diameter (:func:`circle_3d`).
 
-MPC controllers take :func:`window` each step: the next ``horizon`` rows, padded with the last one.
+MPC controllers take :func:`window` each step: the next ``horizon`` rows, padded with the last one
+(re-exported from its owner, :mod:`softkoop.data.tracking`).
 """
 from __future__ import annotations
 
@@ -27,6 +28,7 @@ import scipy.io
 from .._validation import as_array, as_matrix, as_vector, check_int, check_positive
 from .datasets import INCH, REFERENCE_FILES, load_reference_mat
 from .timing import sample_time
+from .tracking import window
 
 __all__ = [
     "Reference", "from_points", "circle", "polygon", "star", "pacman", "block_m", "three_link_m",
@@ -370,27 +372,3 @@ def circle_3d(Ts: float, duration: float, *, centre: Sequence = (0.0, 0.0, 0.0),
     e1 /= np.linalg.norm(e1)
     flat = circle(Ts, duration, radius=radius, turns=turns, name=name)
     return embed(flat, as_vector("centre", centre, 3), e1, np.cross(nrm, e1), name=name)
-
-
-def window(ref: Reference | np.ndarray, k: int, horizon: int) -> np.ndarray:
-    """The reference an MPC needs at step ``k``: rows ``k+1 .. k+horizon``.
-
-    Parameters
-    ----------
-    ref : Reference or array_like, shape (T, d)
-    k : int
-        Current step (>= 0).
-    horizon : int
-        Number of rows (>= 1).
-
-    Returns
-    -------
-    ndarray, shape (horizon, d)
-        Rows past the end of the reference repeat its last row.
-    """
-    y = ref.y if isinstance(ref, Reference) else as_array("ref", ref, (None, None))
-    if y.shape[0] == 0:
-        raise ValueError("ref: expected at least 1 row, received 0")
-    k, horizon = check_int("k", k, 0), check_int("horizon", horizon, 1)
-    idx = np.minimum(np.arange(k + 1, k + 1 + horizon), y.shape[0] - 1)
-    return y[idx].copy()

@@ -1,7 +1,8 @@
 """The one owner of the sample time: ``Ts`` from time stamps, and the check that everyone agrees on it.
 
 :func:`sample_time` is the only place in the package that turns time stamps into a sampling period
-(a trajectory's ``Ts``, the snapshot pairs' ``Ts`` and so every model's ``Ts_``). It takes the median
+(a trajectory's ``Ts``, the snapshot pairs' ``Ts`` and so every model's ``Ts_``).
+:func:`loop_rate` is how a loop picks its rate: the one given, or the one its controller's ``Ts`` implies. It takes the median
 step and logs one WARNING when steps stray from it by more than ``rtol`` (5 % by default), the same
 way wherever it is called.
 
@@ -18,7 +19,9 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SampleTimeError", "sample_time", "common_sample_time", "SAMPLE_TIME_RTOL", "JITTER_RTOL"]
+from .._validation import check_positive
+
+__all__ = ["SampleTimeError", "sample_time", "common_sample_time", "loop_rate", "SAMPLE_TIME_RTOL", "JITTER_RTOL"]
 
 log = logging.getLogger(__name__)
 
@@ -131,3 +134,24 @@ def common_sample_time(*sources: tuple[str, Any], rtol: float = SAMPLE_TIME_RTOL
         text = "; ".join(_describe(label, v) for label, v in given)
         raise SampleTimeError(f"sample times disagree by more than {100 * rtol:g} %: {text}")
     return ref
+
+
+def loop_rate(rate: Any, *sources: tuple[str, Any]) -> float:
+    """A loop's rate in Hz: ``rate``, or ``1 / Ts`` of the ``(label, Ts)`` sources when ``rate`` is None.
+
+    ``rate`` and every given source must agree within 1 % (:func:`common_sample_time`).
+
+    Raises
+    ------
+    SampleTimeError
+        On a disagreement (each source named with its value).
+    ValueError
+        ``rate`` is None and no source gives a period, or ``rate`` is not a finite number > 0.
+    """
+    period = None if rate is None else 1.0 / check_positive("rate", rate)
+    Ts = common_sample_time((f"ControlLoop(rate={rate!r})", period), *sources)
+    if Ts is None:
+        known = ", ".join(f"{label} = None" for label, _ in sources) or "no other source"
+        raise ValueError(f"rate: expected a loop rate in Hz or a sampling period to take it from, received "
+                         f"rate=None and {known}")
+    return 1.0 / Ts if rate is None else float(rate)

@@ -1,7 +1,8 @@
 """What the control loop accepts from a controller: result validation and the shifted-plan fallback.
 
 :func:`check_result` is applied to every controller answer before any of it is used: ``None``,
-a missing, non-numeric, complex, wrong-shape or non-finite ``u`` and a ``solve_time`` that is not
+a missing, non-numeric, complex, wrong-shape or non-finite ``u`` (the one command check,
+:func:`softkoop.mpc.protocol.check_command`, that :func:`~softkoop.mpc.run_closed_loop` applies too) and a ``solve_time`` that is not
 a finite number >= 0 make the whole answer invalid (the loop then applies zero and records
 ``CMD_INVALID``). :class:`Plan` keeps the last valid plan so that an overrun or a controller error
 can fall back to it, shifted to the current period.
@@ -11,6 +12,8 @@ from __future__ import annotations
 import numbers
 
 import numpy as np
+
+from ..mpc.protocol import check_command
 
 __all__ = ["check_result", "real_array", "Plan"]
 
@@ -60,13 +63,9 @@ def check_result(result, m: int) -> tuple[np.ndarray | None, float | None, str, 
         return None, None, "", "controller returned None"
     status = getattr(result, "status", None)
     status = "" if status is None else str(getattr(status, "name", status))
-    raw = getattr(result, "u", None)
-    u = real_array(raw)
-    if u is None or u.shape != (m,):
-        what = np.asarray(raw).dtype if raw is not None else None
-        shape = np.shape(raw) if raw is not None else None
-        return None, None, status, (f"result.u: expected {m} finite real values, received {type(raw).__name__} "
-                                    f"(dtype {what}, shape {shape})")
+    u, problem = check_command(getattr(result, "u", None), m)
+    if problem is not None:
+        return None, None, status, problem
     if not hasattr(result, "solve_time"):
         return u, None, status, None
     st = result.solve_time

@@ -38,7 +38,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._validation import as_matrix, check_int, check_positive
-from ..data.timing import common_sample_time
+from ..data.timing import loop_rate
+from ..data.tracking import window
 from ..mpc.protocol import check_controller
 from ._plan import Plan, check_result
 from ._threads import DaemonWorker, close_quietly
@@ -48,7 +49,7 @@ from .safety import Fault, SafetyFilter
 from .settings import COMPLETION_FAULTS, PERSISTENT, LoopReport, LoopSettings, LoopStatus
 from .watchdog import Watchdog
 
-__all__ = ["LoopSettings", "LoopStatus", "LoopReport", "ControlLoop", "loop_rate"]
+__all__ = ["LoopSettings", "LoopStatus", "LoopReport", "ControlLoop"]
 
 log = logging.getLogger(__name__)
 
@@ -83,18 +84,6 @@ def _completion(run: _Run) -> tuple[LoopStatus, str]:
     return LoopStatus.COMPLETED, f"completed ({text}: the shifted previous plan applied)" if counted else "completed"
 
 
-def loop_rate(rate: float | None, controller) -> float:
-    """The loop rate in Hz: ``rate``, or ``1 / controller.Ts`` when ``rate`` is None; the two must agree
-    within 1 % (:class:`~softkoop.data.SampleTimeError` naming both)."""
-    period = None if rate is None else 1.0 / check_positive("rate", rate)
-    Ts = common_sample_time((f"ControlLoop(rate={rate!r})", period),
-                            (f"controller.Ts of the {type(controller).__name__}", getattr(controller, "Ts", None)))
-    if Ts is None:
-        raise ValueError(f"rate: expected a loop rate in Hz, or a controller with a sampling period Ts, received "
-                         f"rate=None and {type(controller).__name__}.Ts = None")
-    return 1.0 / Ts if rate is None else float(rate)
-
-
 class ControlLoop:
     """Drive ``output`` from ``source`` with ``controller`` at ``rate`` Hz.
 
@@ -123,7 +112,7 @@ class ControlLoop:
     def __init__(self, rate: float | None, output, source, controller, recorder=None, clock=None, *,
                  reference=None, settings: LoopSettings | None = None, safety: SafetyFilter | None = None):
         self.controller = check_controller(controller)
-        self.rate = loop_rate(rate, controller)
+        self.rate = loop_rate(rate, (f"{type(controller).__name__}.Ts", controller.Ts))
         self.period = 1.0 / self.rate
         self.output, self.source, self.recorder = output, source, recorder
         self.clock = MonotonicClock() if clock is None else clock
@@ -169,8 +158,7 @@ class ControlLoop:
             return None
         if callable(ref):
             return ref(k, self.horizon)
-        idx = np.clip(np.arange(k + 1, k + 1 + self.horizon), 0, ref.shape[0] - 1)
-        return ref[idx]
+        return window(ref, k, self.horizon)
 
     def _measurement(self, now: float):
         m = self.source.latest()

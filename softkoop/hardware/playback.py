@@ -8,29 +8,17 @@ even when ticks are skipped::
 """
 from __future__ import annotations
 
-import enum
-from dataclasses import dataclass
-
 import numpy as np
 
 from .._validation import as_matrix, check_int
+from ..data.tracking import window
 from ..mpc.protocol import ControllerBase
+from ..mpc.result import MPCResult, SolveStatus
 
-__all__ = ["Playback", "PlaybackStatus", "PlaybackResult"]
+__all__ = ["Playback"]
 
-
-class PlaybackStatus(enum.Enum):
-    OPTIMAL = "optimal"   # named like the MPC statuses so that recordings read the same
-
-
-@dataclass(frozen=True)
-class PlaybackResult:
-    """``u (m,)`` now, ``u_plan (Nh, m)`` the next rows of the table."""
-
-    u: np.ndarray
-    u_plan: np.ndarray
-    status: PlaybackStatus = PlaybackStatus.OPTIMAL
-    solve_time: float = 0.0
+_NO_PREDICTION = np.zeros((0, 0))
+_NO_PREDICTION.flags.writeable = False
 
 
 class Playback(ControllerBase):
@@ -59,11 +47,11 @@ class Playback(ControllerBase):
         self.last_applied = np.asarray(u, float).copy()
 
     def window(self, k: int, horizon: int | None = None) -> np.ndarray:
-        """Rows ``k .. k + horizon - 1`` of the table (the last row repeats)."""
-        idx = np.clip(np.arange(k, k + (horizon or self.horizon)), 0, self.u.shape[0] - 1)
-        return self.u[idx]
+        """Rows ``k .. k + horizon - 1`` of the table (the last row repeats; :func:`softkoop.data.tracking.window`
+        with ``lead=0``)."""
+        return window(self.u, k, horizon or self.horizon, lead=0)
 
-    def step(self, y, window) -> PlaybackResult:
+    def step(self, y, window) -> MPCResult:
         """Hand out the table rows ``window`` (see :meth:`window`); ``y`` is ignored.
 
         Parameters
@@ -75,8 +63,9 @@ class Playback(ControllerBase):
 
         Returns
         -------
-        PlaybackResult
-            ``u = window[0]`` (m,) and ``u_plan = window`` (Nh, m), status ``OPTIMAL``.
+        MPCResult
+            ``u = window[0]`` (m,) and ``u_plan = window`` (Nh, m), status ``SolveStatus.OPTIMAL``,
+            ``solve_time`` 0; no prediction (``y_pred`` of shape (0, 0), ``cost`` 0).
         """
         w = np.asarray(window, float)
-        return PlaybackResult(w[0].copy(), w.copy())
+        return MPCResult(w[0].copy(), w.copy(), _NO_PREDICTION, 0.0, SolveStatus.OPTIMAL, 0.0)

@@ -1,9 +1,10 @@
 """Closed-loop runs: a plant, a receding-horizon controller and a reference (thesis Secs. 4.2, 4.3).
 
 At step ``k`` the controller sees the measured output ``y[k]`` and the reference window
-``ref[k+1 .. k+Nh]`` (:func:`softkoop.data.references.window`), returns ``u[k]``, and the plant holds it
+``ref[k+1 .. k+Nh]`` (:func:`softkoop.data.tracking.window`), returns ``u[k]``, and the plant holds it
 for one period. The tracking error (4.18) at each step is the Euclidean distance between the
-tracked outputs ``C_ref y[k]`` and ``ref[k]``.
+tracked outputs ``C_ref y[k]`` and ``ref[k]`` (:func:`softkoop.data.tracking.tracking_error`,
+re-exported here).
 """
 from __future__ import annotations
 
@@ -15,22 +16,15 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .._validation import as_array, check_int
-from ..data.references import window
+from ..data.tracking import tracking_error, window
 from ..data.timing import common_sample_time
 from ..data.trajectory import Trajectory
 from ..systems.base import check_plant
-from .protocol import check_controller
+from .protocol import check_command, check_controller
 
 __all__ = ["ClosedLoopResult", "run_closed_loop", "tracking_error"]
 
 log = logging.getLogger(__name__)
-
-
-def tracking_error(y_tracked: Any, reference: Any) -> np.ndarray:
-    """Euclidean distance per step between tracked outputs and reference, both (T, n_ref) (4.18)."""
-    a = as_array("y_tracked", y_tracked, (None, None))
-    b = as_array("reference", reference, a.shape)
-    return np.linalg.norm(a - b, axis=1)
 
 
 @dataclass(frozen=True)
@@ -131,14 +125,14 @@ def run_closed_loop(plant: Any, controller: Any, reference: Any, *, reset_kwargs
         raise ValueError(f"controller: expected n_inputs equal to the plant's n_inputs={plant.n_inputs}, "
                          f"received n_inputs={m}")
     horizon = check_int("controller.horizon", controller.horizon, 1)
-    common_sample_time((f"controller.Ts of the {type(controller).__name__}", getattr(controller, "Ts", None)),
+    common_sample_time((f"controller.Ts of the {type(controller).__name__}", controller.Ts),
                        (f"plant.Ts of the {type(plant).__name__}", plant.Ts))
     ref = as_array("reference", getattr(reference, "y", reference), (None, None))
     T = ref.shape[0]
     steps = T - 1 if n_steps is None else check_int("n_steps", n_steps, 1)
     if steps < 1:
         raise ValueError(f"reference: expected at least 2 rows, received {T}")
-    C_ref = getattr(controller, "output_selection", None) if output_selection is None else output_selection
+    C_ref = controller.output_selection if output_selection is None else output_selection
     y0 = np.asarray(plant.reset(**(reset_kwargs or {})), dtype=float)
     C_ref = np.eye(y0.size) if C_ref is None else as_array("output_selection", C_ref, (ref.shape[1], y0.size))
     controller.reset(u_init)
@@ -150,7 +144,9 @@ def run_closed_loop(plant: Any, controller: Any, reference: Any, *, reset_kwargs
     ref_full = ref[np.minimum(np.arange(steps + 1), T - 1)]
     for k in tqdm(range(steps), disable=not progress, desc=type(controller).__name__):
         res = controller.step(Y[k], window(ref, k, horizon))
-        u = _checked_input(res.u, m, k)
+        u, problem = check_command(getattr(res, "u", None), m)
+        if problem is not None:
+            raise ValueError(f"controller: step {k}: {problem}")
         U[k] = u
         times[k] = res.solve_time
         statuses.append(res.status)
@@ -162,11 +158,3 @@ def run_closed_loop(plant: Any, controller: Any, reference: Any, *, reset_kwargs
     return ClosedLoopResult(traj, ref_full, tracked, tracking_error(tracked, ref_full), times,
                             tuple(statuses), type(controller).__name__)
 
-
-def _checked_input(u: Any, m: int, k: int) -> np.ndarray:
-    """The controller's ``u`` as a finite float (m,) array, or a ValueError naming the step."""
-    if type(u) is np.ndarray and u.dtype == np.float64 and u.shape == (m,) and np.isfinite(u.sum()):
-        return u
-    if np.iscomplexobj(u):
-        raise ValueError(f"controller: step {k} returned a complex u; expected real values of shape ({m},)")
-    return as_array(f"controller result u at step {k}", u, (m,))

@@ -2,7 +2,8 @@
 
 :func:`softkoop.mpc.run_closed_loop` (simulation) and :class:`softkoop.hardware.ControlLoop` (a rig)
 both drive a :class:`Controller`; :func:`check_controller` is what they call at the door, so a
-controller missing part of the contract is refused before any plant or rig is touched.
+controller missing part of the contract is refused before any plant or rig is touched, and
+:func:`check_command` is what they apply to every ``u`` a controller returns.
 
 :class:`ControllerBase` gives the contract's data members their defaults (a controller of one's own
 subclasses it and sets what it knows); :class:`ControllerWrapper` is the one way a controller wraps
@@ -18,7 +19,7 @@ import numpy as np
 from .._validation import check_members
 from .result import MPCResult
 
-__all__ = ["Controller", "ControllerBase", "ControllerWrapper", "check_controller"]
+__all__ = ["Controller", "ControllerBase", "ControllerWrapper", "check_controller", "check_command"]
 
 
 @runtime_checkable
@@ -139,3 +140,34 @@ def check_controller(controller: Any, name: str = "controller") -> Controller:
         Argument name used in the message.
     """
     return check_members(name, controller, "softkoop.mpc.Controller", _REQUIRED)
+
+
+def check_command(u: Any, m: int) -> tuple[np.ndarray | None, str | None]:
+    """A controller's returned ``u`` as a finite real float array of shape (m,), or why it is not one.
+
+    Both loops apply it to every answer: :func:`~softkoop.mpc.run_closed_loop` raises a ValueError
+    with the reason, the hardware loop applies zero and records ``CMD_INVALID``. Complex, boolean,
+    string and object values are refused, never converted.
+
+    Returns
+    -------
+    u : ndarray (m,) or None
+        ``None`` when the command is refused.
+    problem : str or None
+        ``"result.u: expected m finite real values, received ..."``, or ``None`` for a valid command.
+    """
+    if type(u) is np.ndarray and u.dtype == np.float64 and u.shape == (m,) and np.isfinite(u.sum()):
+        return u, None
+    try:
+        raw = None if u is None else np.asarray(u)
+    except Exception:                       # an object numpy cannot even wrap
+        raw = None
+    if raw is None or raw.dtype.kind not in "iuf":
+        why = "None" if u is None else f"{type(u).__name__} of dtype {getattr(raw, 'dtype', None)}"
+    elif raw.shape != (m,):
+        why = f"shape {raw.shape}"
+    elif not np.all(np.isfinite(raw)):
+        why = f"{raw.size - int(np.count_nonzero(np.isfinite(raw)))} NaN or infinite entries"
+    else:
+        return raw.astype(float), None
+    return None, f"result.u: expected {m} finite real values, received {why}"
