@@ -5,6 +5,7 @@
 - :mod:`.regression`: chunked Gram accumulation, least squares, LASSO (3.48), duplicate columns
 - :mod:`.solvers`: the dense solves behind it (pivoted Cholesky, minimum norm, LASSO by LARS + duality gap)
 - :mod:`.recursive`, :mod:`.adaptive`: recursive EDMD with forgetting, online adaptation (Sec. 6.2.2)
+- :mod:`.outliers`: the outlier gate of online updates (a robust scale of recent residuals)
 - :mod:`.distributed`: the same fits on a ``dask.distributed`` cluster, and parameter sweeps
 
 - :class:`LinearKoopman`: ``z+ = A z + B u``, ``y = C z`` (Algorithm 1)
@@ -20,10 +21,11 @@ from .lifting import Lift, LiftSizeError, Monomials, svd_reduce
 from .reduction import ProjectedLift, pca_projection
 from .nonlinear import ContinuousKoopman, LogarithmError, NonlinearKoopman, generator
 from .regression import GramAccumulator
-from . import adaptive, distributed, recursive
+from . import adaptive, distributed, outliers, recursive
+from .outliers import OutlierGate
 from .recursive import RecursiveEDMD
 from .adaptive import AdaptiveKoopman, UpdateDecision
 
-__all__ = ["lifting", "reduction", "regression", "solvers", "distributed", "recursive", "adaptive", "Lift", "LiftSizeError", "ProjectedLift", "pca_projection",
+__all__ = ["lifting", "reduction", "regression", "solvers", "distributed", "recursive", "outliers", "adaptive", "Lift", "LiftSizeError", "ProjectedLift", "pca_projection",
            "DynamicalModel", "ModelFileError", "ExtrapolationError", "LiftedOverflowError", "Monomials", "svd_reduce", "GramAccumulator", "KoopmanModel", "LinearKoopman", "BilinearKoopman", "NonlinearKoopman", "ContinuousKoopman",
-           "LogarithmError", "generator", "load_model", "RecursiveEDMD", "AdaptiveKoopman", "UpdateDecision"]
+           "LogarithmError", "generator", "load_model", "RecursiveEDMD", "OutlierGate", "AdaptiveKoopman", "UpdateDecision"]

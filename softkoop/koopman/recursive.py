@@ -13,6 +13,11 @@ them, so the model can follow a robot whose material drifts:
 The least-squares problem is re-solved (:func:`~softkoop.koopman.regression.solve_normal`, the same
 solve as the batch fit) every ``refit_every`` new rows. The lift stays the one the model was fitted
 with, so the lifted coordinates, and a controller's output matrix, do not change.
+
+Online updates are transactional: a new pair that is not finite or beyond 1e100 after lifting, or
+an outlier for the :class:`~softkoop.koopman.outliers.OutlierGate`, is rejected and counted and
+leaves no trace in the fit; a failed re-solve restores the state from before the call. The window's
+Gram matrices are rebuilt from its rows once per window of removed rows (no accumulated round-off).
 """
 from __future__ import annotations
 
@@ -27,11 +32,16 @@ from .._validation import as_matrix, as_vector, check_int, check_positive
 from ..data.snapshots import delay_states, snapshot_pairs
 from ..data.trajectory import Trajectory
 from .lifted import BilinearKoopman, LinearKoopman
+from .outliers import MAX_ABS, OutlierGate, ResidualScale, within_bound
 from .regression import GramAccumulator, solve_normal
 
 __all__ = ["RecursiveEDMD"]
 
 log = logging.getLogger(__name__)
+
+#: the scalar (or replaced, never modified) attributes a failed update or re-solve restores
+_TRANSACTED = ("_buffered", "n_samples_", "n_refits_", "_pending", "_removed", "rank_", "null_dim_", "_K_out",
+               "_fit_weight")
 
 _FLUSH_ROWS = 64          # buffered pairs are added to the Gram matrices in blocks of at most this
 
@@ -52,6 +62,10 @@ class RecursiveEDMD:
     refit_every : int, default 1
         Re-solve after this many new snapshot pairs (``update``); :meth:`partial_fit` always
         re-solves at its end.
+    gate : OutlierGate or None, default OutlierGate()
+        Outlier gate of the online updates (:meth:`update`, :meth:`add_rows`); ``None`` accepts every
+        pair within the magnitude bound. :meth:`partial_fit` (a batch of training data) is not
+        gated; it seeds the gate with the residuals of its fit.
 
     Attributes
     ----------
@@ -65,14 +79,16 @@ class RecursiveEDMD:
         Bilinear terms (bilinear models only).
     n_samples_ : int
         Snapshot pairs added since :meth:`reset`.
+    n_outliers_ : int
+        Pairs rejected since :meth:`reset` (outlier gate, or not finite / beyond 1e100 after lifting).
     n_refits_ : int
         Number of solves since :meth:`reset`.
-    rank_, null_dim_ : int
-        Of the latest solve (see :class:`~softkoop.koopman.regression.SolveInfo`).
+    rank_, null_dim_ : int or None
+        Of the latest solve (see :class:`~softkoop.koopman.regression.SolveInfo`); None before it.
     """
 
     def __init__(self, model: Any, *, forgetting: float = 1.0, window: int | None = None,
-                 refit_every: int = 1) -> None:
+                 refit_every: int = 1, gate: OutlierGate | None = OutlierGate()) -> None:
         if not isinstance(model, (LinearKoopman, BilinearKoopman)):
             raise TypeError(f"model: expected a fitted LinearKoopman or BilinearKoopman, received "
                             f"{type(model).__name__}")
@@ -89,9 +105,14 @@ class RecursiveEDMD:
         if self.window is not None and self.forgetting < 1:
             raise ValueError("window: expected either a sliding window or forgetting < 1, received both")
         self.refit_every = check_int("refit_every", refit_every, 1)
+        if gate is not None and not isinstance(gate, OutlierGate):
+            raise TypeError(f"gate: expected an OutlierGate or None, received {type(gate).__name__}")
+        self.gate = gate
         self.bilinear = isinstance(model, BilinearKoopman)
         N, m = model.lift_.n_features, model.n_inputs_
         self.n_features = N + m + (N * m if self.bilinear else 0)
+        self._gate_pairs = (10 * self.n_features if gate is None or gate.min_fit_pairs is None
+                            else gate.min_fit_pairs)
         self.reset()
 
     # -- state --------------------------------------------------------------------------------
@@ -102,13 +123,45 @@ class RecursiveEDMD:
         self._buffered = 0
         self.model_ = copy.deepcopy(self.model)
         self.n_samples_ = 0
+        self.n_outliers_ = 0
         self.n_refits_ = 0
+        self.rank_, self.null_dim_ = None, None
         self._pending = 0
         self._rows: deque = deque()                   # (Phi, Y) rows inside the sliding window
+        self._removed = 0                             # rows subtracted from the window since its last rebuild
         d = self.model.n_delays
         self._y: deque = deque(maxlen=d + 2)
         self._u: deque = deque(maxlen=d + 1)
         self._last: tuple | None = None
+        m = self.model_
+        self._K_out = self._output_coef(m.A_, m.B_, m.H_ if self.bilinear else None)
+        self._fit_weight = float(getattr(m, "n_snapshots_", 0))   # pairs the running fit rests on
+        self._scale = (None if self.gate is None
+                       else ResidualScale(self.gate, self.n_features, self.model.n_outputs_))
+
+    def _output_coef(self, A: np.ndarray, B: np.ndarray, H: np.ndarray | None) -> np.ndarray:
+        """Output regression coefficients ``K C^T (n_features, n)``."""
+        K = np.vstack([A.T, B.T] + ([h.T for h in H] if H is not None else []))
+        return K @ self.model_.C_.T
+
+    def _checkpoint(self) -> tuple:
+        """Everything a re-solve or an added pair changes, for :meth:`_restore`."""
+        own = {k: getattr(self, k) for k in _TRANSACTED}
+        fit = {k: v for k, v in vars(self.model_).items() if k in ("A_", "B_", "H_", "n_snapshots_")}
+        return (own, self._acc.copy(), list(self._buf), deque(self._rows), fit,
+                None if self._scale is None else self._scale.state())
+
+    def _restore(self, ck: tuple) -> None:
+        own, self._acc, self._buf, self._rows, fit, scale = ck
+        vars(self).update(own)
+        vars(self.model_).update(fit)
+        if scale is not None:
+            self._scale.restore(scale)
+
+    def _new_segment(self) -> None:
+        """The next :meth:`update` starts a new segment (no pair straddles a refused sample)."""
+        self._last = None
+        self._y.clear(), self._u.clear()
 
     @property
     def A_(self) -> np.ndarray:
@@ -139,16 +192,40 @@ class RecursiveEDMD:
         return self._rows_from(self.model.lift_(x), u)
 
     def _rows_from(self, G: np.ndarray, u: np.ndarray) -> np.ndarray:
-        if not self.bilinear:
-            return np.hstack([G, u])
-        return np.hstack([G, u] + [G * u[:, [j]] for j in range(u.shape[1])])
+        with np.errstate(over="ignore", invalid="ignore"):
+            if not self.bilinear:
+                return np.hstack([G, u])
+            return np.hstack([G, u] + [G * u[:, [j]] for j in range(u.shape[1])])
 
-    def add_rows(self, Phi: Any, Y: Any) -> None:
+    def _judge(self, Phi: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        """Keep mask (k,) of pairs within the magnitude bound and not outliers; the residuals of the
+        pairs within the bound enter the gate's history; the rejected ones are counted."""
+        ok = within_bound(Phi, Y)
+        if self._scale is not None and ok.any():
+            P, Yo = Phi[ok], Y[ok] @ self.model_.C_.T
+            if self._fit_weight >= self._gate_pairs:
+                ok[np.flatnonzero(ok)[self._scale.is_outlier(P, Yo, self._K_out)]] = False
+            self._scale.record(P, Yo)
+        rejected = int(ok.size - ok.sum())
+        if rejected:
+            self.n_outliers_ += rejected
+            log.debug("RecursiveEDMD: %d snapshot pair(s) rejected as outliers (%d in all)", rejected,
+                      self.n_outliers_)
+        return ok
+
+    def add_rows(self, Phi: Any, Y: Any) -> int:
         """Add regressor rows ``Phi (k, n_features)`` (:meth:`regressor`) and lifted targets
-        ``Y (k, N)`` of k snapshot pairs, oldest first, without re-solving."""
-        Phi = as_matrix("Phi", Phi, cols=self.n_features)
-        Y = as_matrix("Y", Y, cols=self.model.lift_.n_features, rows=Phi.shape[0])
-        self._add(Phi, Y)
+        ``Y (k, N)`` of k snapshot pairs, oldest first, without re-solving.
+
+        Rows that are not finite, beyond 1e100 in magnitude, or outliers for the gate are left
+        out (and counted in ``n_outliers_``). Returns the number of rows added.
+        """
+        Phi = as_matrix("Phi", Phi, cols=self.n_features, finite=False)
+        Y = as_matrix("Y", Y, cols=self.model.lift_.n_features, rows=Phi.shape[0], finite=False)
+        keep = self._judge(Phi, Y)
+        if keep.any():
+            self._add(Phi[keep], Y[keep])
+        return int(keep.sum())
 
     @property
     def acc_(self) -> GramAccumulator:
@@ -179,27 +256,40 @@ class RecursiveEDMD:
             Phi, Y = Phi * wts, Y * wts
         self._acc.add(np.ascontiguousarray(Phi), np.ascontiguousarray(Y))
         if self.window is not None:
-            self._rows.append((Phi, Y))
-            excess = sum(r[0].shape[0] for r in self._rows) - self.window
-            while excess > 0:
-                P_old, Y_old = self._rows[0]
-                cut = min(excess, P_old.shape[0])
-                Pc, Yc = P_old[:cut], Y_old[:cut]
-                self._acc.G = self._acc.G - Pc.T @ Pc
-                self._acc.R -= Pc.T @ Yc
-                self._acc.count -= cut
-                self._acc.weight -= cut
-                if cut == P_old.shape[0]:
-                    self._rows.popleft()
-                else:
-                    self._rows[0] = (P_old[cut:], Y_old[cut:])
-                excess -= cut
+            self._slide(Phi, Y)
+
+    def _slide(self, Phi: np.ndarray, Y: np.ndarray) -> None:
+        """Keep the window's rows; subtract the oldest beyond it, and rebuild the Gram matrices from
+        the window's rows once a window of rows has been subtracted (no accumulated cancellation)."""
+        self._rows.append((Phi, Y))
+        excess = sum(r[0].shape[0] for r in self._rows) - self.window
+        while excess > 0:
+            P_old, Y_old = self._rows[0]
+            cut = min(excess, P_old.shape[0])
+            Pc, Yc = P_old[:cut], Y_old[:cut]
+            self._acc.G, self._acc.R = self._acc.G - Pc.T @ Pc, self._acc.R - Pc.T @ Yc
+            acc = self._acc
+            acc.count, acc.weight, self._removed = acc.count - cut, acc.weight - cut, self._removed + cut
+            if cut == P_old.shape[0]:
+                self._rows.popleft()
+            else:
+                self._rows[0] = (P_old[cut:], Y_old[cut:])
+            excess -= cut
+        if self._removed >= self.window:
+            acc = GramAccumulator(self.n_features, self.model.lift_.n_features)
+            acc.add(np.ascontiguousarray(np.vstack([r[0] for r in self._rows])),
+                    np.ascontiguousarray(np.vstack([r[1] for r in self._rows])))
+            self._acc, self._removed = acc, 0
 
     def partial_fit(self, data: Trajectory | Sequence[Trajectory]) -> "RecursiveEDMD":
         """Add the snapshot pairs of one trajectory or a list of them (oldest first) and re-solve.
 
         Each trajectory must have the model's outputs, inputs and sampling period; pairs never
-        straddle two trajectories. Returns ``self``.
+        straddle two trajectories. The pairs are not gated (training data); their residuals under
+        the new fit seed the outlier gate. Returns ``self``.
+
+        A lifted pair that is not finite or beyond 1e100 is a ValueError (nothing is added); a
+        failed re-solve a FloatingPointError (the state from before the call is restored).
         """
         pairs = snapshot_pairs(data, self.model.n_delays)
         if pairs.x.shape[1] != self.model.n_state_vars_ or pairs.u.shape[1] != self.model.n_inputs_:
@@ -209,22 +299,37 @@ class RecursiveEDMD:
         if abs(pairs.Ts - self.model.Ts) > 1e-6 * self.model.Ts:
             raise ValueError(f"data: expected the model's sampling period Ts={self.model.Ts:g} s, "
                              f"received Ts={pairs.Ts:g} s")
-        self._add(self.regressor(pairs.x, pairs.u), self.model.lift_(pairs.x_next))
-        self.refit()
+        with np.errstate(over="ignore", invalid="ignore"):
+            Phi, Y = self.regressor(pairs.x, pairs.u), self.model.lift_(pairs.x_next)
+        bad = ~within_bound(Phi, Y)
+        if bad.any():
+            raise ValueError(f"data: expected snapshot pairs whose lifted values are finite and at most "
+                             f"{MAX_ABS:g} in magnitude, received {int(bad.sum())} pair(s) beyond (first: "
+                             f"pair {int(np.flatnonzero(bad)[0])}); nothing was added")
+        ck = self._checkpoint()
+        self._add(Phi, Y)
+        self._solve_or_restore(ck, "partial_fit")
+        if self._scale is not None:
+            W = self.gate.window
+            self._scale.record(Phi[-W:], Y[-W:] @ self.model_.C_.T)
         return self
 
     def update(self, y: Any, u_prev: Any = None) -> bool:
         """Record the newest output ``y[k] (n,)`` and the input ``u[k-1] (m,)`` applied before it.
 
         The first call after :meth:`reset` (or with ``u_prev=None``, which starts a new segment)
-        only records ``y``. Once ``n_delays + 2`` outputs are known each call adds one snapshot
-        pair. Returns True when the model was re-solved at this call.
+        only records ``y``. Once ``n_delays + 2`` outputs are known each call forms one snapshot
+        pair. A pair the gate rejects (or whose lift is not finite or beyond 1e100) is counted in
+        ``n_outliers_`` and leaves the fit exactly as it was; the segment restarts at the next
+        call, so that no later pair contains the refused sample. Returns True when the model was
+        re-solved at this call.
+
+        A wrong shape or a non-finite ``y`` or ``u_prev`` is a ValueError (nothing changes); a failed
+        re-solve with the new pair a FloatingPointError (the pair is refused, the state restored).
         """
         y = as_vector("y", y, self.model.n_outputs_)
         if u_prev is None:
-            self._last = None
-            self._y.clear()
-            self._u.clear()
+            self._new_segment()
             self._y.append(y)
             return False
         self._u.append(as_vector("u_prev", u_prev, self.model.n_inputs_))
@@ -235,35 +340,60 @@ class RecursiveEDMD:
         Yh, Uh = np.array(self._y), np.array(self._u)
         X = delay_states(Yh, np.vstack([Uh, Uh[-1:]]), d)            # x[k-1], x[k]
         cached = self._last
-        if cached is not None and np.array_equal(cached[0], X[0]):
-            G = cached[1]                                               # g(x[k-1]) from the last call
-        else:
-            G = self.model.lift_(X[:1])
-        G_next = self.model.lift_(X[1:])
+        with np.errstate(over="ignore", invalid="ignore"):
+            if cached is not None and np.array_equal(cached[0], X[0]):
+                G = cached[1]                                           # g(x[k-1]) from the last call
+            else:
+                G = self.model.lift_(X[:1])
+            G_next = self.model.lift_(X[1:])
+        Phi = self._rows_from(G, Uh[-1:])
+        refit = self._pending + 1 >= self.refit_every
+        ck = self._checkpoint() if refit else None
+        if not self._judge(Phi, G_next)[0]:
+            self._new_segment()
+            return False
         self._last = (X[1], G_next)
-        self._add(self._rows_from(G, Uh[-1:]), G_next)
-        if self._pending >= self.refit_every:
-            self.refit()
-            return True
-        return False
+        self._add(Phi, G_next)
+        if refit:
+            self._solve_or_restore(ck, "update")
+        return refit
 
     def refit(self) -> "RecursiveEDMD":
-        """Solve the accumulated least-squares problem now and update :attr:`model_`."""
-        if self.acc_.count == 0:
+        """Solve the accumulated least-squares problem now and update :attr:`model_`; ValueError when
+        nothing was accumulated, FloatingPointError when the solve fails (nothing changes)."""
+        if self._acc.count + self._buffered == 0:
             raise ValueError("refit: expected accumulated snapshot pairs, received none")
-        coef, info = solve_normal(self.acc_, lam=self.model.lam, rcond=self.model.rcond)
+        self._solve_or_restore(self._checkpoint(), "refit")
+        return self
+
+    def _solve_or_restore(self, ck: tuple, what: str) -> None:
+        try:
+            self._solve()
+        except (FloatingPointError, ValueError, np.linalg.LinAlgError) as exc:
+            self._restore(ck)
+            if what == "update":
+                self._new_segment()
+            raise FloatingPointError(f"{what}: the re-solve failed ({exc}); the new pairs were refused and "
+                                     f"the fit is unchanged") from exc
+
+    def _solve(self) -> None:
+        self._flush()
+        with np.errstate(all="ignore"):
+            coef, info = solve_normal(self._acc, lam=self.model.lam, rcond=self.model.rcond)
         if not np.all(np.isfinite(coef)):
-            raise FloatingPointError("refit: the regression produced non-finite coefficients")
+            raise FloatingPointError("the regression produced non-finite coefficients")
         N, m = self.model.lift_.n_features, self.model.n_inputs_
-        self.model_.A_ = coef[:N].T.copy()
-        self.model_.B_ = coef[N:N + m].T.copy()
+        A, B = coef[:N].T.copy(), coef[N:N + m].T.copy()
+        H = np.stack([coef[N + m + j * N: N + m + (j + 1) * N].T for j in range(m)]) if self.bilinear else None
+        self._K_out = self._output_coef(A, B, H)
+        self.model_.A_, self.model_.B_ = A, B
         if self.bilinear:
-            self.model_.H_ = np.stack([coef[N + m + j * N: N + m + (j + 1) * N].T for j in range(m)])
-        self.model_.n_snapshots_ = int(self.acc_.count)
+            self.model_.H_ = H
+        self.model_.n_snapshots_ = int(self._acc.count)
+        self._fit_weight = float(self._acc.weight)
         self.rank_, self.null_dim_ = info.rank, info.null_dim
         self.n_refits_ += 1
         self._pending = 0
-        return self
 
     def matrices(self) -> tuple[np.ndarray, ...]:
         """``(A, B)`` of a linear or ``(A, B, H)`` of a bilinear model, as ``set_model`` takes them."""
