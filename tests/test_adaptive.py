@@ -139,3 +139,18 @@ def test_adaptive_controller_runs_in_the_hardware_loop_and_swaps_models():
     assert adaptive.n_swaps_ >= 1
     np.testing.assert_allclose(ctrl.B, adaptive.model_.B_)
     np.testing.assert_allclose(adaptive.model_.B_[:2], 0.5 * plant.B, atol=0.1)
+
+
+def test_a_model_the_controller_refuses_is_rejected_and_the_old_one_stays_in_use(monkeypatch):
+    # a candidate whose condensed QP overflows: set_model refuses it whole, the loop goes on
+    plant, model, ctrl, adaptive = _setup(update_every=10, guard_window=0, pe_window=20)
+    A, B = ctrl.A.copy(), ctrl.B.copy()
+    rec = adaptive.recursive
+    monkeypatch.setattr(rec, "matrices", lambda: (1e200 * np.eye(rec.A_.shape[0]), rec.B_))
+    res = run_closed_loop(plant, adaptive, _reference(80), progress=False)
+    decisions = {d for _, d in adaptive.decisions_}
+    assert UpdateDecision.REJECTED in decisions and UpdateDecision.ACCEPTED not in decisions
+    assert adaptive.n_swaps_ == 0
+    np.testing.assert_array_equal(ctrl.A, A)
+    np.testing.assert_array_equal(ctrl.B, B)
+    assert np.isfinite(res.trajectory.u).all() and np.abs(res.trajectory.u).max() > 0

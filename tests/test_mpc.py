@@ -309,6 +309,56 @@ def test_set_model_arguments():
         bil.set_model(A, B, np.zeros((M, N, N + 1)))
 
 
+def _arrays(obj):
+    """Every array attribute of a controller (and of its condensed QP), copied, by name."""
+    out = {}
+    for owner, o in (("ctl", obj), ("qp", obj.qp)):
+        for k, v in vars(o).items():
+            if isinstance(v, np.ndarray):
+                out[f"{owner}.{k}"] = v.copy()
+            elif isinstance(v, tuple):
+                out.update({f"{owner}.{k}[{i}]": x.copy() for i, x in enumerate(v) if isinstance(x, np.ndarray)})
+    return out
+
+
+@pytest.mark.parametrize("bilinear", [False, True])
+@pytest.mark.parametrize("bad, why", [(lambda A, B: (1e30 * np.eye(N), B), "output_stack is not finite"),
+                                      (lambda A, B: (1e200 * np.eye(N), B), "output_stack is not finite"),
+                                      (lambda A, B: (3 * np.eye(N), B), "output_stack reaches 2.06e\\+14, above max_prediction_gain = 1e\\+12"),
+                                      (lambda A, B: (A, 1e8 * B), "condensed Hessian (has a condition number of .* above max_condition"
+                                       "|is not positive definite)")])
+def test_a_refused_set_model_leaves_the_old_model_in_use(bilinear, bad, why):
+    # before: 1e30 I raised but left A, the power stacks and the Hessian swapped (after a reset the next
+    # step returned zeros); 1e200 I was accepted and every later step raised
+    A, B, C, rng = random_system(14, rho=0.99)
+    H = 0.05 * rng.standard_normal((M, N, N)) if bilinear else None
+    cls, extra = (KBMPC, {"H": H}) if bilinear else (KMPC, {})
+    kw = dict(output_selection=SEL, u_bounds=(-0.5, 0.5))
+    ctl, old = cls.from_matrices(A, B, C, 30, WEIGHTS, **extra, **kw), cls.from_matrices(A, B, C, 30, WEIGHTS, **extra, **kw)
+    z = 0.1 * rng.standard_normal(N)
+    ref = rng.uniform(-1, 1, (30, len(SEL)))
+    for c in (ctl, old):
+        c.step(z, ref)
+    before = _arrays(ctl)
+    A2, B2 = bad(A, B)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")          # no overflow warnings from the refused build either
+        with pytest.raises(ValueError, match=f"set_model: the new model was refused \\(its .*{why}.*\\); the previous model stays in use"):
+            ctl.set_model(A2, B2, H)
+    after = _arrays(ctl)
+    assert before.keys() == after.keys()
+    for k in before:
+        np.testing.assert_array_equal(after[k], before[k], err_msg=k)
+    for reset in (False, True):
+        if reset:
+            ctl.reset(), old.reset()
+        for _ in range(3):
+            got, want = ctl.step(z, ref), old.step(z, ref)
+            np.testing.assert_array_equal(got.u_plan, want.u_plan)
+            assert got.status is SolveStatus.OPTIMAL
+    ctl.set_model(A, B, H)                       # a good model is still taken
+
+
 # -- the kind of model each controller accepts (issue 10 sec. 2, issue 13 row 20) ------------------
 def _small_data(seed=0, T=60):
     from softkoop.data.trajectory import Trajectory

@@ -47,7 +47,7 @@ class UpdateDecision(enum.Enum):
     """What happened to a block of new snapshot pairs."""
 
     ACCEPTED = "accepted"            #: re-solved model swapped into the controller
-    REJECTED = "rejected"            #: re-solved model predicted the recent window worse; model held
+    REJECTED = "rejected"            #: re-solved model predicted the recent window worse, or the fit or the controller refused it; model held
     NOT_EXCITED = "not_excited"      #: recent Gram ill-conditioned (or fewer than pe_window pairs yet); data discarded, model held
 
 
@@ -232,15 +232,24 @@ class AdaptiveKoopman:
             return
         rec = self.recursive
         rec.add_rows(Phi_all[-k:], Y_all[-k:])
-        rec.refit()
-        cand = rec.matrices()
         decision = UpdateDecision.ACCEPTED
-        if self.guard_window:
+        try:
+            rec.refit()
+        except FloatingPointError as exc:           # the fit is unchanged; the controller keeps its model
+            log.warning("AdaptiveKoopman: update refused at step %d: %s", self._k, exc)
+            decision = UpdateDecision.REJECTED
+        cand = rec.matrices()
+        if self.guard_window and decision is UpdateDecision.ACCEPTED:
             P, Y = Phi_all[-self.guard_window:], Y_all[-self.guard_window:]
             if self._err(cand, P, Y) > self._err(self._mats, P, Y):
                 decision = UpdateDecision.REJECTED
         if decision is UpdateDecision.ACCEPTED:
-            self.controller.set_model(*cand)
+            try:
+                self.controller.set_model(*cand)
+            except ValueError as exc:               # the controller refused the QP; its old model stays in use
+                log.warning("AdaptiveKoopman: model refused at step %d: %s", self._k, exc)
+                decision = UpdateDecision.REJECTED
+        if decision is UpdateDecision.ACCEPTED:
             self._mats = tuple(np.array(a, copy=True) for a in cand)
             self._model = copy.deepcopy(rec.model_)
             self.n_swaps_ += 1

@@ -31,7 +31,7 @@ import scipy.linalg
 from .cost import MPCWeights
 
 __all__ = ["output_power_stack", "toeplitz_index", "block_toeplitz", "ltv_prediction",
-           "CondensedQP", "DaqpQP"]
+           "CondensedQP", "DaqpQP", "check_gains", "check_conditioning"]
 
 
 def output_power_stack(A: np.ndarray, Cr: np.ndarray, k: int) -> np.ndarray:
@@ -93,6 +93,32 @@ def ltv_prediction(A_seq: Sequence[np.ndarray], B_seq: Sequence[np.ndarray],
         Phi[i * p:(i + 1) * p] = Cr @ P
         Gamma[i * p:(i + 1) * p, :(i + 1) * m] = np.einsum("ab,jbc->ajc", Cr, T[:i + 1]).reshape(p, -1)
     return Phi, Gamma
+
+
+def check_gains(limit: float, **matrices: np.ndarray | None) -> None:
+    """Raise ValueError naming the first of ``matrices`` (name=array, None skipped) that is not
+    finite or has an entry above ``limit`` in magnitude."""
+    for name, M in matrices.items():
+        if M is None or M.size == 0:
+            continue
+        if not np.isfinite(M).all():
+            raise ValueError(f"its {name} is not finite")
+        g = float(np.abs(M).max())
+        if g > limit:
+            raise ValueError(f"its {name} reaches {g:.3g}, above max_prediction_gain = {limit:g}")
+
+
+def check_conditioning(H: np.ndarray, limit: float) -> None:
+    """Raise ValueError unless the symmetric ``H`` is finite and positive definite with a condition
+    number of at most ``limit``."""
+    if not np.isfinite(H).all():
+        raise ValueError("its condensed Hessian is not finite")
+    ev = np.linalg.eigvalsh(H)
+    if not ev[0] > 0:
+        raise ValueError(f"its condensed Hessian is not positive definite (smallest eigenvalue {ev[0]:.3g})")
+    if ev[-1] > limit * ev[0]:
+        raise ValueError(f"its condensed Hessian has a condition number of {ev[-1] / ev[0]:.3g}, above "
+                         f"max_condition = {limit:g}")
 
 
 class CondensedQP:

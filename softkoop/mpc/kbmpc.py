@@ -7,7 +7,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .._validation import as_array, as_matrix
+from .._validation import as_array
+from .condensed import check_conditioning, check_gains
 from .cost import MPCWeights
 from ._models import check_model
 from .kmpc import KMPC
@@ -31,7 +32,8 @@ class KBMPC(KMPC):
     over the horizon diverge although the model is accurate one step ahead (re-lifted each step);
     a plant was tracked 8x worse by K-BMPC (4.2 cm) than by K-MPC (0.56 cm) that way. Compare the
     models' multi-step prediction errors, or use :class:`~softkoop.mpc.KNMPC`. :meth:`set_model`
-    does not repeat the check (it would cost an eigen-decomposition per load change).
+    does not repeat the check (it would cost an eigen-decomposition per load change); it checks
+    the new QP as :meth:`KMPC.set_model` does, with the Hessian at the latest lifted state.
 
     Parameters
     ----------
@@ -94,11 +96,15 @@ class KBMPC(KMPC):
         the DAQP workspace; see :meth:`softkoop.mpc.KMPC.set_model`."""
         if H is None:
             raise ValueError("H: expected the bilinear matrices of shape (m, N, N), received None")
-        N, m = self.state_dim, self.n_inputs
-        Hb = self._check_H(H, A, self.B)           # the shapes (m, N, N) of the current model
-        A, B = as_matrix("A", A, N, N), as_matrix("B", B, m, N)
-        self._Hbil = Hb
-        self._set_AB(A, B)
+        self._set_AB(A, B, _Hbil=self._check_H(H, A, self.B))   # the shapes (m, N, N) of the current model
+
+    def _check_qp(self) -> None:
+        # the Hessian depends on the lifted state: checked at the latest one (z = 0 before a step)
+        check_gains(self.max_prediction_gain, markov=self._SB, bilinear_markov=self._SH)
+        z = getattr(self, "_z_last", None)
+        z = np.zeros(self.state_dim) if z is None else z
+        _, H, _ = self._qp_data(np.concatenate([z, np.zeros(self.horizon * self.n_ref)]))
+        check_conditioning(H, self.max_condition)
 
     def input_matrix(self, z0: np.ndarray) -> np.ndarray:
         """``B + [H_1 z0 ... H_m z0]`` (4.9), shape (N, m)."""
@@ -122,7 +128,7 @@ class KBMPC(KMPC):
 
     def _qp_data(self, zr: np.ndarray):
         N = self.state_dim
-        z0 = zr[:N]
+        z0 = self._z_last = zr[:N]
         if self.constraints is None:
             mk = self._markov
             np.add(self._SB, (self._SH @ z0).reshape(self._SB.shape), out=mk[self.n_ref:])

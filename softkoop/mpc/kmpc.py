@@ -10,7 +10,8 @@ import numpy as np
 from .._validation import as_matrix
 from ._base import RecedingHorizon
 from ._models import check_model
-from .condensed import CondensedQP, DaqpQP, block_toeplitz, output_power_stack, toeplitz_index
+from .condensed import (CondensedQP, DaqpQP, block_toeplitz, check_conditioning, check_gains, output_power_stack,
+                        toeplitz_index)
 from .cost import MPCWeights, check_constraints, output_selection_matrix, reference_window
 from .result import MPCResult, SolveStatus
 
@@ -55,6 +56,12 @@ class KMPC(RecedingHorizon):
     """
 
     _model_kind = "linear"
+    #: :meth:`set_model` refuses a model whose condensed prediction matrices (the stacks
+    #: ``Cr A^i``, the Markov parameters and the constraint maps) exceed this in magnitude ...
+    max_prediction_gain = 1e12
+    #: ... or whose condensed Hessian has a condition number above this (K-BMPC: at the latest
+    #: lifted state); 1e14 is two digits short of a numerically singular matrix.
+    max_condition = 1e14
 
     def __init__(self, model: Any, horizon: int, weights: MPCWeights = MPCWeights(), *,
                  output_selection: Any = None, u_bounds: Any = None, constraints: Any = None,
@@ -127,6 +134,8 @@ class KMPC(RecedingHorizon):
             self.qp.check_hessian(self.qp.H_u)
         self._power_stacks()
         self._build_fixed()
+        if self._H is not None:                    # (K-BMPC builds its Hessian per step)
+            self.qp.check_hessian(self._H)
         self._H_changed = False
 
     def _power_stacks(self) -> None:
@@ -146,6 +155,11 @@ class KMPC(RecedingHorizon):
         :meth:`step` passes them to ``daqp.Model.update`` (setup/update/solve, as in OSQP). A step
         after ``set_model`` gives the plan of a controller freshly built on the new model.
 
+        The swap is transactional: the new QP is built aside and checked first (finite, prediction
+        matrices within :attr:`max_prediction_gain`, Hessian positive definite with a condition
+        number within :attr:`max_condition`); when a check fails nothing changes and the previous
+        model stays in use.
+
         Parameters
         ----------
         A : array_like, shape (N, N)
@@ -158,20 +172,38 @@ class KMPC(RecedingHorizon):
         TypeError
             When ``H`` is given to K-MPC.
         ValueError
-            On wrong shapes, non-finite entries or a singular condensed Hessian.
+            On wrong shapes or non-finite entries, or when the new QP fails a check (the message
+            names it; the previous model stays in use).
         """
         if H is not None:
             raise TypeError(f"H: {type(self).__name__} controls a linear model (z+ = A z + B u), received "
                             f"bilinear matrices; use softkoop.mpc.KBMPC")
         self._set_AB(A, B)
 
-    def _set_AB(self, A: Any, B: Any) -> None:
+    def _set_AB(self, A: Any, B: Any, **more: np.ndarray) -> None:
+        """Swap in ``A``, ``B`` (and a subclass's ``more`` attributes) only if the new QP passes
+        :meth:`_check_qp`; otherwise restore every attribute and raise."""
         N, m = self.state_dim, self.n_inputs
-        self.A = as_matrix("A", A, N, N)
-        self.B = as_matrix("B", B, m, N)
-        self._power_stacks()
-        self._build_fixed()
+        A, B = as_matrix("A", A, N, N), as_matrix("B", B, m, N)
+        saved = dict(vars(self))          # the build replaces attributes, it never changes them in place
+        try:
+            vars(self).update(A=A, B=B, **more)
+            with np.errstate(over="ignore", invalid="ignore"):
+                self._power_stacks()
+                check_gains(self.max_prediction_gain, output_stack=self._S)     # before the Hessian's own check
+                self._build_fixed()
+                self._check_qp()
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            vars(self).clear()
+            vars(self).update(saved)
+            raise ValueError(f"set_model: the new model was refused ({exc}); the previous model stays in use") from exc
         self._H_changed = True
+
+    def _check_qp(self) -> None:
+        """Raise ValueError unless the built QP is finite, within the gain bound and well conditioned."""
+        check_gains(self.max_prediction_gain, markov=self._Gamma,
+                    constraint_map=self._A_qp, constraint_stack=getattr(self, "_SE", None))
+        check_conditioning(self._H, self.max_condition)
 
     def _gamma(self, B: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """Condensed input maps of the tracked outputs and of the constraints for input matrix B."""
@@ -190,7 +222,6 @@ class KMPC(RecedingHorizon):
         self._Gamma = Gamma
         GtQ2 = Gamma.T @ self._Qbar2
         self._H = self.qp.hessian(GtQ2, Gamma)
-        self.qp.check_hessian(self._H)
         # f = Mf @ [z0; r] (f = 2 Gamma^T Qbar (Phi z0 - r), before the rate term); y_free - r = Me @ [z0; r]
         self._Mf = np.hstack([GtQ2 @ self._Phi, -GtQ2])
         self._Me = np.hstack([self._Phi, -np.eye(Nh * p)])
