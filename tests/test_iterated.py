@@ -55,10 +55,13 @@ def test_iteration_converges_to_the_bilinear_nlp_optimum(seed):
     np.testing.assert_allclose(res.cost, _exact_cost(it, z0, res.u_plan, ref), rtol=1e-12)
 
 
+def _hard_case(Nh=8):
+    """A start and target where the bilinear term matters: ``(Nh, z0, reference)``."""
+    return Nh, np.array([0.8, -0.6, 1.0]), np.tile([-0.5, 0.6], (Nh, 1))
+
+
 def test_plain_kbmpc_is_suboptimal_where_the_bilinear_term_matters():
-    Nh = 8
-    z0 = np.array([0.8, -0.6, 1.0])
-    ref = np.tile([-0.5, 0.6], (Nh, 1))
+    Nh, z0, ref = _hard_case()
     it = IteratedKBMPC.from_matrices(A, B, C, Nh, W, H=H, u_bounds=BOUNDS, max_iter=30, tol=1e-10)
     res = it.step(z0, ref)
     kb = KBMPC.from_matrices(A, B, C, Nh, W, H=H, u_bounds=BOUNDS).step(z0, ref)
@@ -110,7 +113,7 @@ def test_relift_predicts_like_the_relifted_model_and_needs_a_lift():
 
 
 def test_recorded_plans_are_compared_with_the_nlp_on_the_same_steps():
-    from softkoop.mpc.iterated import PlanRecorder, bilinear_nlp, nlp_cost_gaps
+    from softkoop.mpc import PlanRecorder, bilinear_nlp, nlp_cost_gaps
 
     Nh = 6
     recs = {}
@@ -134,3 +137,144 @@ def test_recorded_plans_are_compared_with_the_nlp_on_the_same_steps():
     # (a negative gap: the warm-started iteration sits in a better local optimum than the NLP's)
     assert np.all(g_it < 1e-5) and np.sum(np.abs(g_it) < 1e-5) >= 2
     assert g_kb[0] > 0.01 and np.all(g_kb > -1e-6)
+
+
+# -- iterated K-BMPC that says what it did (issue 23, item 4) ----------------------------------------
+def test_the_iteration_cap_is_reported_as_not_converged_with_the_iteration_count():
+    from softkoop.mpc import SolveStatus
+
+    Nh, z0, ref = _hard_case()
+    capped = IteratedKBMPC.from_matrices(A, B, C, Nh, W, H=H, u_bounds=BOUNDS, max_iter=2, tol=1e-10)
+    res = capped.step(z0, ref)
+    # before: OPTIMAL at the cap, and no iteration count in the result
+    assert res.status is SolveStatus.NOT_CONVERGED and res.iterations == 2 == capped.iterations_[-1]
+    assert "iteration cap max_iter=2 reached" in res.message
+    full = IteratedKBMPC.from_matrices(A, B, C, Nh, W, H=H, u_bounds=BOUNDS, max_iter=60, tol=1e-10)
+    res_full = full.step(z0, ref)
+    assert res_full.status is SolveStatus.OPTIMAL and res_full.iterations < 60 and res_full.message == ""
+    # the capped plan is still a valid plan: within the bounds and no costlier than the warm start
+    assert np.all(np.abs(res.u_plan) <= 1.0) and res.cost <= capped.costs_[-1][0] + 1e-12
+    assert KBMPC.from_matrices(A, B, C, Nh, W, H=H, u_bounds=BOUNDS).step(z0, ref).iterations is None
+
+
+def test_a_not_converged_plan_is_applied_like_an_optimal_one_in_the_loops():
+    from softkoop.hardware import ControlLoop, FakeClock, LoopSettings, LoopStatus, SimRig
+    from softkoop.mpc import MPCResult, SolveStatus, run_closed_loop
+    from softkoop.systems import FirstOrderLag
+
+    class Capped:                      # always stops at its cap, with a plan that tracks
+        horizon, n_inputs = 4, 2
+        sent: list = []
+
+        def reset(self, u_init=None):
+            self.sent = []
+
+        def observe_applied(self, u):
+            pass
+
+        def step(self, y, ref):
+            u = 10.0 * np.asarray(ref)[0] + 5.0 * (np.asarray(ref)[0] - np.asarray(y))
+            self.sent.append(u)
+            return MPCResult(u, np.tile(u, (4, 1)), np.zeros((5, 2)), 0.0, SolveStatus.NOT_CONVERGED, 1e-4,
+                             "iteration cap max_iter=1 reached", 1)
+    clock = FakeClock()
+    rig = SimRig(FirstOrderLag(Ts=0.05), clock)
+    ctrl = Capped()
+    loop = ControlLoop(20.0, rig.output, rig.source, ctrl, None, clock, reference=np.full((200, 2), 0.3),
+                       settings=LoopSettings(watchdog_thread=False, threaded_controller=False))
+    with loop:
+        rep = loop.run(n_ticks=60)
+    assert rep.status is LoopStatus.COMPLETED                   # not a fault, not "completed with faults"
+    np.testing.assert_allclose(np.array(rig.output.history[:60]), np.clip(np.array(ctrl.sent[:60]), 0, None))
+    assert np.allclose(rig.plant.y, 0.3, atol=0.02)
+    run = run_closed_loop(FirstOrderLag(Ts=0.05), ctrl, np.full((30, 2), 0.3), progress=False)
+    assert run.status_counts() == {"NOT_CONVERGED": 29}
+
+
+def _unstable_model():
+    model = _bilinear_model()
+    model.A_ = model.A_ * 1.3           # spectral radius of A above 1: the lifted rollout diverges
+    return model
+
+
+def test_relifting_is_on_by_default_for_an_unstable_lifted_model():
+    import warnings
+
+    from softkoop.mpc import UnstableModelWarning
+
+    with pytest.warns(UnstableModelWarning, match=r"re-lift the predictions: IteratedKBMPC\(model, relift=True\)"):
+        KBMPC(_unstable_model(), 6, W, u_bounds=BOUNDS)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnstableModelWarning)   # before: both warned that K-BMPC may track badly
+        auto = IteratedKBMPC(_unstable_model(), 6, W, u_bounds=BOUNDS)
+        chosen = IteratedKBMPC(_unstable_model(), 6, W, u_bounds=BOUNDS, relift=True)
+        stable = IteratedKBMPC(_bilinear_model(), 6, W, u_bounds=BOUNDS)
+    assert auto.relift and chosen.relift and not stable.relift and auto.spectral_radius_ > 1
+    y0 = np.array([0.2, -0.1])
+    np.testing.assert_allclose(auto.step(y0, np.tile([0.3, 0.1], (6, 1))).u_plan,
+                               chosen.step(y0, np.tile([0.3, 0.1], (6, 1))).u_plan)
+    with pytest.warns(UnstableModelWarning, match=r"re-lift them: IteratedKBMPC\(model, relift=True\)"):
+        assert not IteratedKBMPC(_unstable_model(), 6, W, u_bounds=BOUNDS, relift=False).relift
+
+
+class _Passthrough:
+    """A wrapper in the style of AdaptiveKoopman: the bilinear controller sits in ``.controller``."""
+
+    def __init__(self, controller):
+        self.controller = controller
+        self.horizon, self.n_inputs = controller.horizon, controller.n_inputs
+
+    def reset(self, u_init=None):
+        self.controller.reset(u_init)
+
+    def step(self, y, ref):
+        return self.controller.step(y, ref)
+
+    def observe_applied(self, u):
+        self.controller.observe_applied(u)
+
+
+class _BilinearPlant:
+    """The known bilinear system as a plant whose output is its state z (3,)."""
+    Ts, n_outputs, n_inputs, u_bounds = 0.1, 3, 1, BOUNDS
+
+    def reset(self):
+        self.z = np.array([0.8, -0.6, 1.0])
+        return self.z.copy()
+
+    def step(self, u):
+        self.z = A @ self.z + B @ u + u[0] * (H[0] @ self.z)
+        return self.z.copy()
+
+
+def test_nlp_gaps_are_exported_and_measured_through_wrappers():
+    import softkoop.mpc as mpc
+
+    assert {"bilinear_nlp", "PlanRecorder", "nlp_cost_gaps"} <= set(mpc.__all__)
+    Nh = 6
+    make = lambda: IteratedKBMPC.from_matrices(A, B, C, Nh, W, H=H, u_bounds=BOUNDS, max_iter=60, tol=1e-10)
+    ref = np.tile([-0.5, 0.6], (12, 1))
+    nlp = mpc.bilinear_nlp(make(), solver_options={"ipopt.tol": 1e-12}, max_iter=500)
+    runs, gaps = mpc.run_with_nlp_gaps(_BilinearPlant(), {"bare": make(), "wrapped": _Passthrough(make()),
+                                                          "twice": _Passthrough(_Passthrough(make()))},
+                                       ref, nlp, [0, 4, 9], output_selection=C)
+    # before: the wrapped controllers got None (no gaps) without a word
+    assert all(g is not None and g.shape == (3,) for g in gaps.values())
+    np.testing.assert_allclose(gaps["wrapped"], gaps["bare"], atol=1e-9)
+    np.testing.assert_allclose(gaps["twice"], gaps["bare"], atol=1e-9)
+    with pytest.raises(TypeError, match="controller: expected a K-BMPC-like controller .* received _Passthrough"):
+        mpc.PlanRecorder(_Passthrough(KNMPC.from_function(
+            ca.Function("f", [ca.SX.sym("z", 3), ca.SX.sym("u", 1)], [ca.SX.zeros(3)]), 3, Nh, W)))
+    # a model changed by set_model is compared with an NLP of the model used at that step
+    rec = mpc.PlanRecorder(_Passthrough(make()))
+    rec.reset()
+    z = _BilinearPlant().reset()
+    for k in range(4):
+        if k == 2:
+            rec.inner.set_model(0.9 * A, B, H)
+        rec.observe_applied(rec.step(z, ref[:Nh]).u)
+    with pytest.raises(ValueError, match="nlp: built on another bilinear model than the one the controller used at step 3"):
+        mpc.nlp_cost_gaps(rec, nlp, [3])
+    per_model = mpc.nlp_cost_gaps(rec, None, [0, 3])
+    own = mpc.nlp_cost_gaps(rec, mpc.bilinear_nlp(rec.inner, rec.records[3][4]), [3])
+    np.testing.assert_allclose(per_model, [mpc.nlp_cost_gaps(rec, nlp, [0])[0], own[0]], rtol=1e-6, atol=1e-9)

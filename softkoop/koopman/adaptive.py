@@ -186,7 +186,8 @@ class AdaptiveKoopman:
         self.controller.observe_applied(u)
         from ..mpc.result import MPCResult
 
-        return MPCResult(u, res.u_plan, res.y_pred, res.cost, res.status, res.solve_time, res.message)
+        return MPCResult(u, res.u_plan, res.y_pred, res.cost, res.status, res.solve_time, res.message,
+                         getattr(res, "iterations", None))
 
     # -- adaptation ---------------------------------------------------------------------------
     def _record(self, y: np.ndarray, u: np.ndarray) -> None:

@@ -2,7 +2,9 @@
 
 - :class:`KMPC` — linear MPC of a linear Koopman model, condensed QP solved by DAQP (Algorithm 5).
 - :class:`KBMPC` — suboptimal bilinear MPC, input matrix re-linearized at each step (Algorithm 7).
-- :class:`IteratedKBMPC` — K-BMPC re-linearized along the predicted plan until it converges (Sec. 6.2.1).
+- :class:`IteratedKBMPC` — K-BMPC re-linearized along the predicted plan until it converges (Sec. 6.2.1);
+  :mod:`.nlp_gap` (:func:`bilinear_nlp`, :class:`PlanRecorder`, :func:`nlp_cost_gaps`) measures how far
+  a bilinear controller's plans are from the exact bilinear problem's optimum.
 - :class:`KNMPC` — nonlinear MPC of a discrete or continuous nonlinear Koopman model with CasADi
   (Algorithm 6, problems 4.2 and 4.6); ``solver="rti"`` runs condensed Gauss-Newton real-time
   iterations on DAQP instead (:mod:`.rti`, the real-time choice with input bounds).
@@ -21,7 +23,7 @@ in place, and each step is one warm-started DAQP update + solve whose prediction
 computed only when read (:class:`~.result.LazyMPCResult`). A controller given the wrong kind of
 model, or an unfitted one, raises a named TypeError / ValueError at construction (:mod:`._models`).
 """
-from . import closed_loop, lmpc, rti
+from . import closed_loop, lmpc, nlp_gap, rti
 from .closed_loop import ClosedLoopResult, run_closed_loop, tracking_error
 from .cost import MPCWeights
 from .kbmpc import KBMPC
@@ -29,9 +31,11 @@ from .iterated import IteratedKBMPC
 from .kmpc import KMPC
 from .knmpc import KNMPC, discretize
 from .ll import KNMPCLL
+from .nlp_gap import PlanRecorder, bilinear_cost, bilinear_nlp, nlp_cost_gaps, run_with_nlp_gaps
 from .lmpc import WindowStateEstimator, subspace_mpc
 from .protocol import Controller, check_controller
 from .result import MPCFallbackWarning, MPCResult, OpenLoopPlan, SolveStatus, UnstableModelWarning
 
-__all__ = ["closed_loop", "lmpc", "rti", "ClosedLoopResult", "run_closed_loop", "tracking_error",
-           "WindowStateEstimator", "subspace_mpc", "Controller", "check_controller", "MPCWeights", "MPCResult", "SolveStatus", "MPCFallbackWarning", "UnstableModelWarning", "OpenLoopPlan", "KMPC", "KBMPC", "IteratedKBMPC", "KNMPC", "KNMPCLL", "discretize"]
+__all__ = ["closed_loop", "lmpc", "nlp_gap", "rti", "ClosedLoopResult", "run_closed_loop", "tracking_error",
+           "WindowStateEstimator", "subspace_mpc", "Controller", "check_controller", "MPCWeights", "MPCResult", "SolveStatus", "MPCFallbackWarning", "UnstableModelWarning", "OpenLoopPlan", "KMPC", "KBMPC", "IteratedKBMPC", "KNMPC", "KNMPCLL", "discretize",
+           "bilinear_cost", "bilinear_nlp", "PlanRecorder", "nlp_cost_gaps", "run_with_nlp_gaps"]

@@ -107,12 +107,12 @@ class RecedingHorizon:
         self._history.replace_last_input(u)
 
     def _finish(self, u_plan: np.ndarray, y_pred: np.ndarray, cost: float, status: SolveStatus,
-                t0: float, message: str = "") -> MPCResult:
+                t0: float, message: str = "", iterations: int | None = None) -> MPCResult:
         u = u_plan[0].copy()
         self._u_prev = u
         self._u_plan = u_plan
         self._history.record_input(u)
-        res = MPCResult(u, u_plan, y_pred, cost, status, time.perf_counter() - t0, message)
+        res = MPCResult(u, u_plan, y_pred, cost, status, time.perf_counter() - t0, message, iterations)
         self.last_result = res
         return res
 

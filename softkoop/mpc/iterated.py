@@ -22,10 +22,17 @@ B u[i] + ...))``, and the Newton linearization uses the lift's Jacobian; a bilin
 lifted propagation is unstable can then still be used. The first iterate of a step is the previous
 plan shifted by one step (the warm start), and the DAQP workspace is reused across iterations and
 steps.
+
+A step that ends at the iteration cap before the convergence test holds returns
+``SolveStatus.NOT_CONVERGED`` (a valid plan, applied as is); every result carries the number of QPs
+it used (``MPCResult.iterations``). :mod:`softkoop.mpc.nlp_gap` compares its plans with the
+bilinear NLP.
 """
 from __future__ import annotations
 
+import logging
 import time
+import warnings
 from typing import Any
 
 import numpy as np
@@ -34,9 +41,11 @@ from .._validation import check_int, check_positive
 from .condensed import ltv_prediction
 from .cost import MPCWeights, reference_window
 from .kbmpc import KBMPC
-from .result import MPCResult, SolveStatus
+from .result import MPCResult, SolveStatus, UnstableModelWarning
 
-__all__ = ["IteratedKBMPC", "bilinear_cost", "bilinear_nlp", "PlanRecorder", "nlp_cost_gaps", "run_with_nlp_gaps"]
+__all__ = ["IteratedKBMPC"]
+
+log = logging.getLogger(__name__)
 
 
 class IteratedKBMPC(KBMPC):
@@ -54,8 +63,11 @@ class IteratedKBMPC(KBMPC):
         Stop when the plan changes by less than this (max-norm, input units); the Newton form also
         stops when an iteration lowers the exact cost by less than 1e-12 relative.
     linearization : {"newton", "frozen"}
-    relift : bool, default False
-        Re-lift the predicted states (needs the model's lift).
+    relift : bool, optional
+        Re-lift the predicted states (needs the model's lift with ``jacobian``). Default: on when
+        the lifted model is unstable (spectral radius of ``A`` above 1, where the lifted
+        predictions diverge; logged), off otherwise; ``relift=False`` on such a model warns
+        (:class:`~softkoop.mpc.UnstableModelWarning`).
     max_backtrack : int, default 4
         Step halvings when a Newton step raises the exact cost (0: full steps only).
 
@@ -69,7 +81,7 @@ class IteratedKBMPC(KBMPC):
 
     def __init__(self, model: Any, horizon: int, weights: MPCWeights = MPCWeights(), *,
                  output_selection: Any = None, u_bounds: Any = None, solver_settings: dict | None = None,
-                 max_iter: int = 5, tol: float = 1e-6, linearization: str = "newton", relift: bool = False,
+                 max_iter: int = 5, tol: float = 1e-6, linearization: str = "newton", relift: bool | None = None,
                  max_backtrack: int = 4) -> None:
         self._configure(max_iter, tol, linearization, relift, max_backtrack, model)
         super().__init__(model, horizon, weights, output_selection=output_selection, u_bounds=u_bounds,
@@ -94,16 +106,35 @@ class IteratedKBMPC(KBMPC):
             raise ValueError(f"linearization: expected 'newton' or 'frozen', received {linearization!r}")
         self.linearization = linearization
         self.max_backtrack = check_int("max_backtrack", max_backtrack, 0)
-        self.relift = bool(relift)
-        self._relift_fn = None
-        if self.relift:
-            lift = getattr(model, "lift_", None)
-            if lift is None or not hasattr(lift, "jacobian"):
-                raise ValueError("relift: expected a model with a bound lift_ offering jacobian(x), received "
-                                 f"{type(model).__name__} without one")
-            self._relift_fn, self._n_x = lift, int(model.n_state_vars_)
+        self._relift_request = relift if relift is None else bool(relift)
+        self._relift_model = model
+        self.relift, self._relift_fn = False, None
+        if relift:
+            self._enable_relift(model)
         self.iterations_: list[int] = []
         self.costs_: list[list[float]] = []
+
+    @staticmethod
+    def _can_relift(model: Any) -> bool:
+        return hasattr(getattr(model, "lift_", None), "jacobian") and hasattr(model, "n_state_vars_")
+
+    def _enable_relift(self, model: Any) -> None:
+        if not self._can_relift(model):
+            raise ValueError("relift: expected a model with a bound lift_ offering jacobian(x), received "
+                             f"{type(model).__name__} without one")
+        self.relift, self._relift_fn, self._n_x = True, model.lift_, int(model.n_state_vars_)
+
+    def _on_unstable(self) -> None:
+        request, model = getattr(self, "_relift_request", False), getattr(self, "_relift_model", None)
+        if request is None and self._can_relift(model):
+            self._enable_relift(model)
+            log.info("IteratedKBMPC: the lifted model is unstable (spectral radius of A = %.4g > 1); re-lifting "
+                     "the predictions (relift=True)", self.spectral_radius_)
+        elif not getattr(self, "relift", False):   # re-lifted predictions do not propagate the unstable lifted state
+            warnings.warn(f"IteratedKBMPC: the bilinear model's lifted rollout is unstable (spectral radius of A = "
+                          f"{self.spectral_radius_:.4g} > 1); its lifted predictions diverge; re-lift them: "
+                          f"IteratedKBMPC(model, relift=True) on a model with a lift", UnstableModelWarning,
+                          stacklevel=6)
 
     # -- the nominal rollout and its linearization ------------------------------------------------
     def _rollout(self, z0: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, list, list]:
@@ -174,7 +205,7 @@ class IteratedKBMPC(KBMPC):
         with ``relift=True``) prediction of the returned plan and ``cost`` its exact cost.
         """
         t0 = time.perf_counter()
-        z0 = self.lifted_state(x)
+        z0 = self._z_last = self.lifted_state(x)
         if not np.all(np.isfinite(z0)):
             raise ValueError("x: expected finite values (and a finite lifted state), received NaN or inf")
         r = reference_window(reference, self.horizon, self.n_ref).ravel()
@@ -184,7 +215,7 @@ class IteratedKBMPC(KBMPC):
             U = np.vstack([self._u_plan[1:], self._u_plan[-1:]])
         Z, A_seq, B_seq = self._rollout(z0, U)
         J = self._exact_cost(Z, U, r)
-        costs, it, status, msg = [], 0, SolveStatus.OPTIMAL, ""
+        costs, it, status, msg, converged, change = [], 0, SolveStatus.OPTIMAL, "", False, np.inf
         for it in range(1, self.max_iter + 1):
             U_qp = self._solve_qp(z0, U, Z, A_seq, B_seq, r)
             if U_qp is None:
@@ -193,6 +224,9 @@ class IteratedKBMPC(KBMPC):
                     U = self._fallback_plan(msg)
                     Z, _, _ = self._rollout(z0, U)
                     J = self._exact_cost(Z, U, r)
+                    converged = True                             # (FALLBACK, not a cap)
+                else:
+                    msg = f"DAQP failed at iteration {it}; the previous iterate is used"
                 break
             step = U_qp - U
             alpha = 1.0
@@ -206,7 +240,11 @@ class IteratedKBMPC(KBMPC):
             if not np.isfinite(J_try) or (self.linearization == "newton" and J_try > J):
                 if np.isfinite(J) or it > 1:
                     costs.append(J)
-                    break                                        # no descent: keep the current plan
+                    if np.isfinite(J_try):
+                        converged = True                         # no descent along the QP step: stationary
+                    else:                                        # to the line search's resolution
+                        msg = f"the QP step of iteration {it} made the prediction diverge; the previous iterate is used"
+                    break                                        # keep the current plan
                 U, Z, A_seq, B_seq, J = U_try, Z_try, A_try, B_try, J_try  # diverged guess: take the QP plan
                 costs.append(J)
                 continue
@@ -215,120 +253,13 @@ class IteratedKBMPC(KBMPC):
             U, Z, A_seq, B_seq, J = U_try, Z_try, A_try, B_try, J_try
             costs.append(J)
             if change < self.tol or stalled:
+                converged = True
                 break
+        if not converged:
+            status = SolveStatus.NOT_CONVERGED
+            msg = msg or (f"iteration cap max_iter={self.max_iter} reached; the last iteration changed the plan "
+                          f"by {change:.3g} (tol={self.tol:g})")
         self.iterations_.append(it)
         self.costs_.append(costs)
         y_pred = Z @ self.Cr.T
-        return self._finish(U, y_pred, float(J), status, t0, msg)
-
-
-def bilinear_cost(controller: Any, z0: Any, U: Any, reference: Any, u_prev: Any) -> float:
-    """Exact cost of plan ``U (Nh, m)`` under the bilinear model of a K-BMPC-like ``controller``
-    (its ``A``, ``B``, bilinear terms, ``Cr`` and weights), from lifted state ``z0 (N,)`` with the
-    previous input ``u_prev (m,)``; no re-lifting."""
-    U = np.asarray(U, dtype=float).reshape(controller.horizon, controller.n_inputs)
-    z = np.asarray(z0, dtype=float)
-    Y = []
-    for u in U:
-        z = controller.A @ z + controller.B @ u + np.tensordot(u, controller._Hbil, axes=1) @ z
-        Y.append(controller.Cr @ z)
-    r = reference_window(reference, controller.horizon, controller.n_ref).ravel()
-    return controller.qp.cost(U.ravel(), np.ravel(Y), r, np.asarray(u_prev, dtype=float))
-
-
-def bilinear_nlp(controller: Any, **knmpc_kw: Any) -> Any:
-    """A :class:`~softkoop.mpc.KNMPC` (CasADi, default IPOPT) solving the exact bilinear MPC problem
-    of a K-BMPC-like ``controller``: same model, horizon, weights, tracked outputs and input bounds;
-    its ``step`` takes the lifted state ``z0``."""
-    import casadi as ca
-
-    from .knmpc import KNMPC
-
-    N, m = controller.B.shape
-    z, u = ca.SX.sym("z", N), ca.SX.sym("u", m)
-    zn = ca.mtimes(ca.DM(controller.A), z) + ca.mtimes(ca.DM(controller.B), u)
-    for j in range(m):
-        zn += u[j] * ca.mtimes(ca.DM(controller._Hbil[j]), z)
-    F = ca.Function("bilinear_step", [z, u], [zn])
-    kw = {"solver": "ipopt", "max_iter": 200, **knmpc_kw}
-    return KNMPC.from_function(F, N, controller.horizon, controller.weights, output_selection=controller.Cr,
-                               u_bounds=controller.u_bounds, **kw)
-
-
-class PlanRecorder:
-    """Controller wrapper that records, at every step, the lifted state, the previous input, the
-    reference window and the returned plan (to compare plans with an NLP on the same steps).
-
-    Parameters
-    ----------
-    controller : KMPC-like
-        With ``lifted_state``-compatible ``_lift`` (or none), ``n_delays`` and ``n_inputs``.
-
-    Attributes
-    ----------
-    records : list of (z0 (N,), u_prev (m,), reference (Nh, n_ref), u_plan (Nh, m))
-    """
-
-    def __init__(self, controller: Any) -> None:
-        from ._history import StateHistory
-
-        self.controller = controller
-        self.horizon, self.n_inputs = controller.horizon, controller.n_inputs
-        self._lift = getattr(controller, "_lift", None)
-        self._hist = StateHistory(controller.n_outputs, controller.n_inputs, controller.n_delays)
-        self.records: list[tuple] = []
-
-    @property
-    def output_selection(self) -> Any:
-        return getattr(self.controller, "output_selection", None)
-
-    def reset(self, u_init: Any = None) -> None:
-        self.controller.reset(u_init)
-        u0 = np.zeros(self.n_inputs) if u_init is None else np.asarray(u_init, dtype=float)
-        self._hist.reset(u0)
-        self._u_prev = u0.copy()
-
-    def step(self, y: Any, reference: Any) -> MPCResult:
-        x = self._hist.state(np.asarray(y, dtype=float))
-        z0 = x if self._lift is None else np.asarray(self._lift(x), dtype=float)
-        res = self.controller.step(y, reference)
-        self.records.append((z0, self._u_prev.copy(), np.array(reference, dtype=float), np.array(res.u_plan)))
-        self._hist.record_input(res.u)
-        self._u_prev = np.array(res.u, dtype=float)
-        return res
-
-    def observe_applied(self, u: Any) -> None:
-        self.controller.observe_applied(u)
-        self._hist.replace_last_input(np.asarray(u, dtype=float))
-        self._u_prev = np.asarray(u, dtype=float).copy()
-
-
-def nlp_cost_gaps(recorder: PlanRecorder, nlp: Any, steps: Any) -> np.ndarray:
-    """Relative gap ``(J_plan - J_nlp) / J_nlp`` of the exact bilinear cost of the recorded plans at
-    ``steps`` (indices into ``recorder.records``) over the NLP's optimum from the same lifted state,
-    previous input and reference (the NLP is reset at each, so it is cold-started); shape (k,)."""
-    ctrl = recorder.controller
-    gaps = []
-    for k in steps:
-        z0, u_prev, r, U = recorder.records[k]
-        nlp.reset(u_prev)
-        plan = nlp.step(z0, r).u_plan
-        J_nlp = bilinear_cost(ctrl, z0, plan, r, u_prev)
-        gaps.append((bilinear_cost(ctrl, z0, U, r, u_prev) - J_nlp) / max(J_nlp, 1e-300))
-    return np.array(gaps)
-
-
-def run_with_nlp_gaps(plant: Any, controllers: dict, reference: Any, nlp: Any, steps: Any,
-                      **run_kw: Any) -> tuple[dict, dict]:
-    """Run each controller in closed loop (:func:`~softkoop.mpc.run_closed_loop`); for K-BMPC-like
-    controllers without re-lifting also the gaps of their plans to ``nlp`` at ``steps``
-    (:func:`nlp_cost_gaps`). Returns ``(results by name, gaps by name or None)``."""
-    from .closed_loop import run_closed_loop
-
-    runs, gaps = {}, {}
-    for name, ctrl in controllers.items():
-        bilinear = isinstance(ctrl, KBMPC) and not getattr(ctrl, "relift", False)
-        loop = PlanRecorder(ctrl) if bilinear else ctrl
-        runs[name] = run_closed_loop(plant, loop, reference, progress=False, **run_kw)
-        gaps[name] = nlp_cost_gaps(loop, nlp, steps) if bilinear else None
-    return runs, gaps
+        return self._finish(U, y_pred, float(J), status, t0, msg, iterations=it)

@@ -30,8 +30,9 @@ class KBMPC(KMPC):
     ``A`` exceeds 1 (+1e-6, for the constant basis function's eigenvalue 1) an
     :class:`~softkoop.mpc.UnstableModelWarning` is issued. On such a model K-BMPC's predictions
     over the horizon diverge although the model is accurate one step ahead (re-lifted each step);
-    a plant was tracked 8x worse by K-BMPC (4.2 cm) than by K-MPC (0.56 cm) that way. Compare the
-    models' multi-step prediction errors, or use :class:`~softkoop.mpc.KNMPC`. :meth:`set_model`
+    a plant was tracked 8x worse by K-BMPC (4.2 cm) than by K-MPC (0.56 cm) that way. Re-lift the
+    predictions (:class:`~softkoop.mpc.IteratedKBMPC` with ``relift=True``, its default on such a
+    model), or use :class:`~softkoop.mpc.KNMPC`. :meth:`set_model`
     does not repeat the check (it would cost an eigen-decomposition per load change); it checks
     the new QP as :meth:`KMPC.set_model` does, with the Hessian at the latest lifted state.
 
@@ -77,13 +78,16 @@ class KBMPC(KMPC):
 
     def _setup(self, A, B, C, horizon, weights, **kw) -> None:
         super()._setup(A, B, C, horizon, weights, **kw)
-        radius = float(np.max(np.abs(np.linalg.eigvals(self.A))))
-        self.spectral_radius_ = radius
-        if radius > 1.0 + 1e-6:
-            warnings.warn(f"{type(self).__name__}: the bilinear model's lifted rollout is unstable (spectral radius "
-                          f"of A = {radius:.4g} > 1); its predictions over the horizon diverge and K-BMPC may track "
-                          f"much worse than K-MPC; compare multi-step prediction errors or use KNMPC",
-                          UnstableModelWarning, stacklevel=4)
+        self.spectral_radius_ = float(np.max(np.abs(np.linalg.eigvals(self.A))))
+        if self.spectral_radius_ > 1.0 + 1e-6:
+            self._on_unstable()
+
+    def _on_unstable(self) -> None:
+        """Called at construction when the spectral radius of ``A`` is above 1: warns."""
+        warnings.warn(f"{type(self).__name__}: the bilinear model's lifted rollout is unstable (spectral radius of "
+                      f"A = {self.spectral_radius_:.4g} > 1); its predictions over the horizon diverge and K-BMPC may "
+                      f"track much worse than K-MPC; re-lift the predictions: IteratedKBMPC(model, relift=True) "
+                      f"(max_iter=1 for one QP per step), or use KNMPC", UnstableModelWarning, stacklevel=5)
 
     @staticmethod
     def _check_H(H: Any, A: Any, B: Any) -> np.ndarray:

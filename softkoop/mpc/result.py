@@ -18,13 +18,22 @@ class SolveStatus(enum.Enum):
     ``INACCURATE``
         The solver stopped at its iteration limit but its iterate satisfies the model's dynamics
         and the constraints to tolerance; it is used as is.
+    ``NOT_CONVERGED``
+        An iterative controller (:class:`~softkoop.mpc.IteratedKBMPC`) reached its iteration cap
+        before its convergence test held. ``u_plan`` is its last iterate: it meets the input
+        bounds and its exact cost is not above the warm start's, so it is a valid plan and is
+        applied as is (a loop treats it like ``OPTIMAL``); ``message`` says how far it was from
+        converging and ``MPCResult.iterations`` how many iterations it used.
     ``FALLBACK``
         The solver failed; ``u_plan`` is the previous plan shifted by one step (the last input
         repeated), clipped into the input bounds. A :class:`MPCFallbackWarning` was issued.
+
+    Every status but ``FALLBACK`` is a plan the controller computed for this step.
     """
 
     OPTIMAL = "optimal"
     INACCURATE = "inaccurate"
+    NOT_CONVERGED = "not_converged"
     FALLBACK = "fallback"
 
 
@@ -60,6 +69,9 @@ class MPCResult:
         Wall time of the whole step in s (lifting, building the QP/NLP data and solving).
     message : str
         The solver's own status text when it did not report success, else ``""``.
+    iterations : int or None
+        Iterations the controller used at this step (IteratedKBMPC: condensed QPs solved), or
+        None when it does not report them.
     """
 
     u: np.ndarray
@@ -69,6 +81,7 @@ class MPCResult:
     status: SolveStatus
     solve_time: float
     message: str = ""
+    iterations: int | None = None
 
 
 class LazyMPCResult(MPCResult):
@@ -84,6 +97,7 @@ class LazyMPCResult(MPCResult):
                  solve_time: float, message: str = "") -> None:
         d = self.__dict__
         d["u"], d["u_plan"], d["status"], d["solve_time"], d["message"] = u, u_plan, status, solve_time, message
+        d["iterations"] = None
         d["_evaluate"], d["_args"] = evaluate, args
 
     def _value(self, i: int):

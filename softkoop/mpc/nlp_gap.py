@@ -1,0 +1,179 @@
+"""How far a bilinear MPC plan is from the optimum: the cost gap to an NLP solve of the same bilinear
+problem (thesis Sec. 6.2.1; K-BMPC's 4.8-4.10 freeze against the exact problem).
+
+:class:`PlanRecorder` runs a K-BMPC-like controller (:class:`~softkoop.mpc.KBMPC`,
+:class:`~softkoop.mpc.IteratedKBMPC`), or any wrapper of one (found through the wrappers'
+``controller`` or ``inner`` attribute, e.g. :class:`~softkoop.koopman.AdaptiveKoopman` or the
+load-aware ``softkoop.loads`` controllers), and records at every step what the bilinear controller
+itself used: its lifted state, previous input, the reference window, its plan and its model.
+:func:`nlp_cost_gaps` solves the exact bilinear problem from the same data with
+:func:`bilinear_nlp` (a CasADi/IPOPT :class:`~softkoop.mpc.KNMPC`) and returns the relative cost
+gaps; :func:`run_with_nlp_gaps` does both for a set of controllers in closed loop.
+"""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .cost import reference_window
+from .kbmpc import KBMPC
+from .result import MPCResult
+
+__all__ = ["bilinear_cost", "bilinear_nlp", "bilinear_inside", "PlanRecorder", "nlp_cost_gaps", "run_with_nlp_gaps"]
+
+_MAX_DEPTH = 8            # wrappers followed to the bilinear controller
+
+
+def bilinear_inside(controller: Any) -> KBMPC:
+    """The K-BMPC-like controller ``controller`` is or wraps (followed through ``controller`` and
+    ``inner`` attributes); TypeError naming the outer controller when there is none."""
+    c = controller
+    for _ in range(_MAX_DEPTH):
+        if isinstance(c, KBMPC):
+            return c
+        c = getattr(c, "controller", None) or getattr(c, "inner", None)
+        if c is None:
+            break
+    raise TypeError(f"controller: expected a K-BMPC-like controller (KBMPC, IteratedKBMPC) or a wrapper of one "
+                    f"(through .controller or .inner), received {type(controller).__name__}")
+
+
+def _model(ctrl: KBMPC) -> tuple:
+    """``(A, B, H)`` of a bilinear controller (set_model replaces these arrays, never changes them)."""
+    return ctrl.A, ctrl.B, ctrl._Hbil
+
+
+def bilinear_cost(controller: Any, z0: Any, U: Any, reference: Any, u_prev: Any, model: tuple | None = None) -> float:
+    """Exact cost of plan ``U (Nh, m)`` under the bilinear model of a K-BMPC-like ``controller`` (or
+    ``model = (A, B, H)``; its ``Cr`` and weights either way), from lifted state ``z0 (N,)`` with the
+    previous input ``u_prev (m,)``; no re-lifting."""
+    ctrl = bilinear_inside(controller)
+    A, B, H = _model(ctrl) if model is None else model
+    U = np.asarray(U, dtype=float).reshape(ctrl.horizon, ctrl.n_inputs)
+    z = np.asarray(z0, dtype=float)
+    Y = []
+    for u in U:
+        z = A @ z + B @ u + np.tensordot(u, H, axes=1) @ z
+        Y.append(ctrl.Cr @ z)
+    r = reference_window(reference, ctrl.horizon, ctrl.n_ref).ravel()
+    return ctrl.qp.cost(U.ravel(), np.ravel(Y), r, np.asarray(u_prev, dtype=float))
+
+
+def bilinear_nlp(controller: Any, model: tuple | None = None, **knmpc_kw: Any) -> Any:
+    """A :class:`~softkoop.mpc.KNMPC` (CasADi, default IPOPT) solving the exact bilinear MPC problem
+    of a K-BMPC-like ``controller`` (or a wrapper of one): same model (or ``model = (A, B, H)``),
+    horizon, weights, tracked outputs and input bounds; its ``step`` takes the lifted state ``z0``.
+    The model it was built on is its ``bilinear_model_`` attribute."""
+    import casadi as ca
+
+    from .knmpc import KNMPC
+
+    ctrl = bilinear_inside(controller)
+    A, B, H = _model(ctrl) if model is None else model
+    N, m = B.shape
+    z, u = ca.SX.sym("z", N), ca.SX.sym("u", m)
+    zn = ca.mtimes(ca.DM(A), z) + ca.mtimes(ca.DM(B), u)
+    for j in range(m):
+        zn += u[j] * ca.mtimes(ca.DM(H[j]), z)
+    F = ca.Function("bilinear_step", [z, u], [zn])
+    kw = {"solver": "ipopt", "max_iter": 200, **knmpc_kw}
+    nlp = KNMPC.from_function(F, N, ctrl.horizon, ctrl.weights, output_selection=ctrl.Cr, u_bounds=ctrl.u_bounds, **kw)
+    nlp.bilinear_model_ = (A, B, H)
+    return nlp
+
+
+class PlanRecorder:
+    """Controller wrapper that records, at every step, what the bilinear controller inside used: its
+    lifted state, previous input, the reference window, its plan and its model.
+
+    Parameters
+    ----------
+    controller : KBMPC-like, or a wrapper of one
+        Run as given (the wrapper's own behaviour is kept); the records come from the bilinear
+        controller found by :func:`bilinear_inside` (a TypeError when there is none).
+
+    Attributes
+    ----------
+    inner : KBMPC
+        The bilinear controller the records come from.
+    records : list of (z0 (N,), u_prev (m,), reference (Nh, n_ref), u_plan (Nh, m), (A, B, H))
+    """
+
+    def __init__(self, controller: Any) -> None:
+        self.controller = controller
+        self.inner = bilinear_inside(controller)
+        self.horizon, self.n_inputs = controller.horizon, controller.n_inputs
+        self.records: list[tuple] = []
+
+    def __getattr__(self, name: str) -> Any:
+        # the rest of the Controller contract (output_selection, u_bounds, Ts, ...) is the wrapped one's
+        if name in ("controller", "inner", "records"):
+            raise AttributeError(name)
+        return getattr(self.controller, name)
+
+    def reset(self, u_init: Any = None) -> None:
+        self.controller.reset(u_init)
+
+    def step(self, y: Any, reference: Any) -> MPCResult:
+        inner = self.inner
+        u_prev = np.array(inner._u_prev, dtype=float)
+        res = self.controller.step(y, reference)
+        r = reference_window(reference, inner.horizon, inner.n_ref)
+        self.records.append((np.array(inner._z_last, dtype=float), u_prev, r, np.array(inner.u_plan), _model(inner)))
+        return res
+
+    def observe_applied(self, u: Any) -> None:
+        self.controller.observe_applied(u)
+
+
+def nlp_cost_gaps(recorder: PlanRecorder, nlp: Any, steps: Any) -> np.ndarray:
+    """Relative gaps ``(J_plan - J_nlp) / J_nlp`` (shape (k,)) of the exact bilinear cost of the plans
+    recorded at ``steps`` (indices into ``recorder.records``) over the NLP's optimum from the same
+    lifted state, previous input, reference and model (the NLP is reset at each, so cold-started).
+
+    ``nlp`` is a :func:`bilinear_nlp`; ``None`` builds one per model the controller used (a
+    wrapper may change it through ``set_model``). A given ``nlp`` built on another model than a
+    recorded step's is a ValueError (its gap would compare different problems).
+    """
+    ctrl = recorder.inner
+    built: dict = {}
+    gaps = []
+    for k in steps:
+        z0, u_prev, r, U, model = recorder.records[k]
+        solver = nlp
+        if solver is None:
+            key = tuple(id(a) for a in model)
+            solver = built.get(key) or built.setdefault(key, bilinear_nlp(ctrl, model))
+        else:
+            src = getattr(solver, "bilinear_model_", None)
+            if src is not None and not all(a is b or np.array_equal(a, b) for a, b in zip(src, model)):
+                raise ValueError(f"nlp: built on another bilinear model than the one the controller used at step {k} "
+                                 f"(changed by set_model); pass nlp=None to build one per model")
+        solver.reset(u_prev)
+        plan = solver.step(z0, r).u_plan
+        J_nlp = bilinear_cost(ctrl, z0, plan, r, u_prev, model)
+        gaps.append((bilinear_cost(ctrl, z0, U, r, u_prev, model) - J_nlp) / max(J_nlp, 1e-300))
+    return np.array(gaps)
+
+
+def run_with_nlp_gaps(plant: Any, controllers: dict, reference: Any, nlp: Any, steps: Any,
+                      **run_kw: Any) -> tuple[dict, dict]:
+    """Run each controller in closed loop (:func:`~softkoop.mpc.run_closed_loop`); for K-BMPC-like
+    controllers without re-lifting, and wrappers of them, also the gaps of their plans to ``nlp`` at
+    ``steps`` (:func:`nlp_cost_gaps`; ``nlp=None`` builds one per model). Re-lifted controllers
+    solve another (re-lifted) problem and other controllers no bilinear one: their gaps are None.
+    Returns ``(results by name, gaps by name)``."""
+    from .closed_loop import run_closed_loop
+
+    runs, gaps = {}, {}
+    for name, ctrl in controllers.items():
+        try:
+            inner = bilinear_inside(ctrl)
+        except TypeError:
+            inner = None
+        bilinear = inner is not None and not getattr(inner, "relift", False)
+        loop = PlanRecorder(ctrl) if bilinear else ctrl
+        runs[name] = run_closed_loop(plant, loop, reference, progress=False, **run_kw)
+        gaps[name] = nlp_cost_gaps(loop, nlp, steps) if bilinear else None
+    return runs, gaps
