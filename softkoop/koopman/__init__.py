@@ -6,6 +6,7 @@
 - :mod:`.solvers`: the dense solves behind it (pivoted Cholesky, minimum norm, LASSO by LARS + duality gap)
 - :mod:`.recursive`: recursive EDMD with forgetting (Sec. 6.2.2; the adaptive controller around it is
   :class:`softkoop.mpc.AdaptiveKoopman`)
+- :mod:`.outliers`: the outlier gate of online updates (a robust scale of recent residuals)
 - :mod:`.distributed`: the same fits on a ``dask.distributed`` cluster, and parameter sweeps
 
 - :class:`LinearKoopman`: ``z+ = A z + B u``, ``y = C z`` (Algorithm 1)
@@ -21,12 +22,13 @@ from .lifting import Lift, LiftSizeError, Monomials, svd_reduce
 from .reduction import ProjectedLift, pca_projection
 from .nonlinear import ContinuousKoopman, LogarithmError, NonlinearKoopman, generator
 from .regression import GramAccumulator
-from . import distributed, recursive
+from . import distributed, outliers, recursive
+from .outliers import OutlierGate
 from .recursive import RecursiveEDMD
 
-__all__ = ["lifting", "reduction", "regression", "solvers", "distributed", "recursive", "Lift", "LiftSizeError", "ProjectedLift", "pca_projection",
+__all__ = ["lifting", "reduction", "regression", "solvers", "distributed", "recursive", "outliers", "Lift", "LiftSizeError", "ProjectedLift", "pca_projection",
            "DynamicalModel", "ModelFileError", "ExtrapolationError", "LiftedOverflowError", "Monomials", "svd_reduce", "GramAccumulator", "KoopmanModel", "LinearKoopman", "BilinearKoopman", "NonlinearKoopman", "ContinuousKoopman",
-           "LogarithmError", "generator", "load_model", "RecursiveEDMD"]
+           "LogarithmError", "generator", "load_model", "RecursiveEDMD", "OutlierGate"]
 
 # Names that moved out of softkoop.koopman: still reachable one release, with a DeprecationWarning.
 _MOVED = {"AdaptiveKoopman": "softkoop.mpc.adaptive", "UpdateDecision": "softkoop.mpc.adaptive",
