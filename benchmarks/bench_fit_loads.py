@@ -70,7 +70,7 @@ def _lift(trajs):
     x = snapshot_pairs(trajs, DELAYS).x
     c, s = (x.max(0) + x.min(0)) / 2, (x.max(0) - x.min(0)) / 2
     base = sk.Monomials(2).bind(x.shape[1], center=c, scale=np.where(s > 0, s, 1.0))
-    return sk.koopman.lifting.svd_reduce(base, x[::10], rank=RANK)
+    return sk.koopman.reduction.svd_reduce(base, x[::10], rank=RANK)
 
 
 def worker(method: str, pairs: int) -> dict:

@@ -36,7 +36,8 @@ from . import _thesis_index
 from .data.trajectory import Trajectory
 from ._model import ModelFileError
 from .koopman import BilinearKoopman, ContinuousKoopman, LinearKoopman, NonlinearKoopman, load_model
-from .koopman.lifting import Monomials, svd_reduce
+from .koopman.lifting import Monomials
+from .koopman.reduction import svd_reduce
 
 __doc__ += _thesis_index.as_rst_table()
 __version__ = "0.2.0"

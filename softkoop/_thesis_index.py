@@ -52,7 +52,7 @@ THESIS_INDEX: tuple[IndexEntry, ...] = (
     _E("(3.44)", "generator from the matrix logarithm", "softkoop.koopman.generator", "ch3_3_soft_arm"),
     _E("(3.48), Fig. 4.5", "LASSO on the lifted regression", "softkoop.koopman.regression.lasso_gram", "ch4_3_soft_arm_mpc"),
     _E("(3.49-3.51), Fig. 3.2", "projection operator P", "softkoop.koopman.LinearKoopman", "ch4_3_soft_arm_mpc"),
-    _E("(3.56-3.58)", "SVD reduction of the basis", "softkoop.koopman.lifting.svd_reduce", "ch5_2_loads_three_link"),
+    _E("(3.56-3.58)", "SVD reduction of the basis", "softkoop.koopman.reduction.svd_reduce", "ch5_2_loads_three_link"),
     _E("(3.64), Fig. 3.5", "pneumatic soft arm (MuJoCo model)", "softkoop.systems.SoftArm", "ch3_3_soft_arm"),
     _E("(3.66)", "ramp-and-hold excitation", "softkoop.data.inputs.RampAndHold", "ch3_3_soft_arm"),
     _E("(3.67-3.68), Table 3.3", "normalized root-mean-square error", "softkoop.analysis.metrics.nrmse", "ch3_3_soft_arm"),

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["as_array", "as_matrix", "as_vector", "check_positive", "check_int", "check_members"]
+__all__ = ["as_array", "as_matrix", "as_samples", "as_vector", "check_positive", "check_int", "check_members"]
 
 
 def _shape_text(shape: tuple) -> str:
@@ -56,6 +56,23 @@ def as_matrix(name: str, value: Any, cols: int | None = None, rows: int | None =
               finite: bool = True) -> np.ndarray:
     """A 2-D float array ``(rows, cols)``; a 1-D input is *not* promoted silently."""
     return as_array(name, value, (rows, cols), finite=finite)
+
+
+def as_samples(name: str, X: Any, n_vars: int) -> tuple[np.ndarray, bool]:
+    """Samples of ``n_vars`` variables as rows ``(k, n_vars)`` (a 1-D ``X`` is one row), finite and real,
+    and whether ``X`` was 1-D. A float64 vector of the right length passes without conversion (the
+    per-step path of a controller)."""
+    if isinstance(X, np.ndarray) and X.shape == (n_vars,) and X.dtype == np.float64:
+        if not np.isfinite(X).all():
+            raise ValueError(f"{name}: expected finite values, received {int(np.sum(~np.isfinite(X)))} "
+                             "NaN or infinite entries")
+        return X[None, :], True  # the per-step path of a controller: no conversion needed
+    if np.iscomplexobj(X):
+        raise TypeError(f"{name}: expected real values, received a complex array")
+    arr = np.asarray(X, dtype=float)
+    single = arr.ndim == 1
+    arr = as_matrix(name, arr[None, :] if single else arr, cols=n_vars)
+    return arr, single
 
 
 def as_vector(name: str, value: Any, length: int | None = None, *, finite: bool = True) -> np.ndarray:

@@ -125,7 +125,7 @@ def test_threads_of_one_process_read_npz_files_one_at_a_time(tmp_path, monkeypat
 
 
 def test_worker_tasks_survive_pickling(tmp_path, monkeypatch):
-    # a process-based cluster ships every task through cloudpickle (the regressors are closures)
+    # a process-based cluster ships every task through cloudpickle (the realization hook, a bound method)
     cloudpickle = pytest.importorskip("cloudpickle")
 
     def runner(client):

@@ -12,7 +12,8 @@ from sklearn.linear_model import Lasso
 
 from softkoop import BilinearKoopman, ContinuousKoopman, LinearKoopman, NonlinearKoopman, Trajectory, load_model
 from softkoop.koopman import LogarithmError, generator
-from softkoop.koopman.lifting import Monomials, n_monomials, svd_reduce
+from softkoop.koopman.lifting import Monomials, n_monomials
+from softkoop.koopman.reduction import svd_reduce
 from softkoop.analysis.metrics import mean_euclidean_error
 from softkoop.data.snapshots import snapshot_pairs
 

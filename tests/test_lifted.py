@@ -6,7 +6,6 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import softkoop.koopman.lifted as lifted
 from softkoop import BilinearKoopman, LinearKoopman, Trajectory
 from softkoop.data.snapshots import snapshot_pairs
 from softkoop.koopman.lifted import accumulate_lifted
@@ -130,7 +129,15 @@ def test_fit_equals_the_generic_accumulation(cls, monkeypatch):
     trajs = _trajectories(T=(300, 200, 250), seed=3)
     fast = cls(Monomials(2), n_delays=2, chunk_size=11).fit(trajs)
     assert fast.null_dim_ == 0
-    monkeypatch.setattr(lifted, "_fast", lambda pairs, lift, products: pairs)
+    products = cls is BilinearKoopman
+
+    def generic(self, pairs, chunk):            # the realization hook as plain regressor/target functions
+        g = self.lift_
+        nf = g.n_features + pairs.u.shape[1] + (g.n_features * pairs.u.shape[1] if products else 0)
+        return accumulate_pairs(pairs, lambda x, u, w: _regressor(g, x, u, products), lambda xn, u, w: g(xn),
+                                nf, g.n_features, chunk)
+
+    monkeypatch.setattr(cls, "_accumulate", generic)
     slow = cls(Monomials(2), n_delays=2, chunk_size=11).fit(trajs)
     for a in cls._array_attrs:
         if getattr(slow, a) is not None:
@@ -152,3 +159,30 @@ def test_bad_chunk_is_refused(chunk):
     P = snapshot_pairs(_trajectories(), n_delays=0)
     with pytest.raises(ValueError, match="chunk"):
         accumulate_lifted(P, _lift(P), chunk)
+
+
+def test_every_realization_implements_the_hook_and_fits_through_it(tmp_path, monkeypatch):
+    """Each realization (the load-aware ones too) defines its own ``_accumulate``; the single fit calls
+    it once on all pairs, a sharded fit once per file (on the workers), and no pairs wrapper stands
+    between the two."""
+    from softkoop import ContinuousKoopman, NonlinearKoopman
+    from softkoop.koopman import distributed as dist
+    from softkoop.loads import LoadedBilinearKoopman, LoadedLinearKoopman, LoadedNonlinearKoopman
+
+    for cls in (LinearKoopman, BilinearKoopman, NonlinearKoopman, ContinuousKoopman, LoadedLinearKoopman,
+                LoadedBilinearKoopman, LoadedNonlinearKoopman):
+        assert "_accumulate" in vars(cls), cls.__name__
+    import softkoop.koopman.lifted as lifted
+    import softkoop.loads.lifting as load_lifting
+    assert not {"_fast", "_LiftedPairs"} & set(vars(lifted)) and "_LoadLiftedPairs" not in vars(load_lifting)
+    calls = []
+    hook = LinearKoopman._accumulate
+    monkeypatch.setattr(LinearKoopman, "_accumulate",
+                        lambda self, pairs, chunk: calls.append(len(pairs)) or hook(self, pairs, chunk))
+    trajs = _trajectories(T=(300, 200, 250))
+    ref = LinearKoopman(Monomials(2), n_delays=1).fit(trajs)
+    assert calls == [744]
+    files = [dist.save_trajectory(tmp_path / f"t{i}.npz", t) for i, t in enumerate(trajs)]
+    got = dist.fit(files, LinearKoopman(Monomials(2), n_delays=1), None)
+    assert calls == [744, 298, 198, 248]
+    np.testing.assert_allclose(got.A_, ref.A_, rtol=0, atol=1e-9 * np.abs(ref.A_).max())

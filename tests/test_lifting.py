@@ -1,13 +1,15 @@
 """Tests of softkoop.koopman.lifting: monomial bases (3.26, 3.63, Table 3.1 counts), Jacobians, CasADi
 evaluation, serialization and the truncated-SVD reduction (3.56-3.58)."""
 import json
+from pathlib import Path
 from math import comb
 
 import casadi as ca
 import numpy as np
 import pytest
 
-from softkoop.koopman.lifting import Monomials, ReducedLift, lift_from_dict, n_monomials, svd_reduce
+from softkoop.koopman.lifting import Monomials, lift_from_dict, n_monomials
+from softkoop.koopman.reduction import ReducedLift, svd_reduce
 
 
 def _samples(k, n, seed=0):
@@ -262,7 +264,8 @@ def test_features_into_writes_the_transpose_into_a_row_slice_of_a_buffer():
 def test_every_lift_satisfies_the_protocol_with_one_bind_signature():
     import inspect
 
-    from softkoop.koopman.lifting import Lift, ProjectedLift, pca_projection
+    from softkoop.koopman.lifting import Lift
+    from softkoop.koopman.reduction import ProjectedLift, pca_projection
     from softkoop.loads.lifting import LoadLift
 
     X = _samples(50, 3, seed=8)
@@ -324,7 +327,7 @@ def test_lift_size_is_checked_before_the_tables_are_built():
 
 
 def test_pca_projection_keeps_the_stated_variance():
-    from softkoop.koopman.lifting import pca_projection
+    from softkoop.koopman.reduction import pca_projection
 
     rng = np.random.default_rng(10)
     latent = rng.normal(size=(500, 2))
@@ -339,3 +342,21 @@ def test_pca_projection_keeps_the_stated_variance():
         pca_projection(X, 5)
     with pytest.raises(ValueError, match=r"reduce: expected a variance fraction in \(0, 1\), an integer rank or None, received 1.5"):
         pca_projection(X, 1.5)
+
+
+def test_lifting_and_reduction_form_no_circle():
+    """reduction builds on lifting, never the reverse: lifting neither imports nor re-exports the reduced
+    bases, and neither module imports a private name of the other."""
+    import ast
+
+    import softkoop.koopman.lifting as lifting
+    import softkoop.koopman.reduction as reduction
+
+    def imports(mod):
+        tree = ast.parse(Path(mod.__file__).read_text())
+        return [(n.module, a.name) for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) for a in n.names]
+
+    assert not [i for i in imports(lifting) if "reduction" in (i[0] or "")]
+    assert not [i for i in imports(reduction) if "lifting" in (i[0] or "") and i[1].startswith("_")]
+    assert not {"svd_reduce", "ReducedLift", "ProjectedLift", "pca_projection"} & set(lifting.__all__)
+    assert not hasattr(lifting, "svd_reduce")

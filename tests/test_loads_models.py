@@ -70,7 +70,7 @@ def test_fit_equals_dense_lstsq(order, varying, chunk_size):
 def test_fit_with_an_svd_reduced_lift_equals_dense_lstsq():
     P = snapshot_pairs(_trajectories(p=1, n_traj=4, T=120, seed=5), DELAYS)
     base = sk.Monomials(2).bind(P.x.shape[1], data=P.x)
-    lift = sk.koopman.lifting.svd_reduce(base, P.x, rank=8)
+    lift = sk.koopman.reduction.svd_reduce(base, P.x, rank=8)
     model = LoadedLinearKoopman(lift, n_delays=DELAYS, chunk_size=50).fit_pairs(P)
     A_w, B = _dense_model(model, P)
     assert model.lift_.n_features == P.x.shape[1] + 8

@@ -365,3 +365,26 @@ def test_projected_lasso_model_reports_a_converged_gap_without_warnings():
         m = sk.LinearKoopman(sk.Monomials(2), n_delays=1, lam=0.05, projection=True).fit(tr)
     assert m.lasso_gap_ is not None and m.lasso_gap_ <= 1e-10
     assert sk.LinearKoopman(sk.Monomials(2), n_delays=1).fit(tr).lasso_gap_ is None
+
+
+def test_add_gram_takes_sums_formed_elsewhere():
+    """The load-aware fit builds its Gram matrix by blocks and hands it over through add_gram (upper
+    triangle only, as dsyrk fills it): the same accumulator as adding the rows."""
+    Phi, Y = _problem()
+    ref = accumulate([(Phi, Y)], 6, 3)
+    acc = GramAccumulator(6, 3)
+    acc.add_gram(np.triu(Phi.T @ Phi) + np.tril(np.full((6, 6), 7.0), -1), Phi.T @ Y, len(Phi), upper=True)
+    assert acc.count == ref.count and acc.weight == ref.weight == len(Phi)
+    np.testing.assert_allclose(acc.G, ref.G, rtol=1e-12)
+    np.testing.assert_allclose(acc.R, ref.R, rtol=1e-12)
+    full = GramAccumulator(6, 3)
+    full.add_gram(Phi.T @ Phi, Phi.T @ Y, len(Phi))
+    np.testing.assert_allclose(solve_normal(full)[0], solve_normal(ref)[0], rtol=1e-10)
+    with pytest.raises(ValueError, match=r"G/R: expected \(6, 6\) and \(6, 3\), received \(5, 5\) and \(6, 3\)"):
+        acc.add_gram(np.eye(5), np.ones((6, 3)), 1)
+    with pytest.raises(ValueError, match="count: expected an integer >= 0, received -1"):
+        acc.add_gram(np.eye(6), np.ones((6, 3)), -1)
+    bad = np.eye(6)
+    bad[3, 3] = np.nan
+    with pytest.raises(ValueError, match="G/R: expected finite lifted data"):
+        GramAccumulator(6, 3).add_gram(bad, np.ones((6, 3)), 2)

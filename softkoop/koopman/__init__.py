@@ -16,8 +16,8 @@ from . import lifting, reduction, regression, solvers
 from .._model import DynamicalModel, ExtrapolationError, ModelFileError
 from .base import KoopmanModel, LiftedOverflowError, load_model
 from .lifted import BilinearKoopman, LinearKoopman
-from .lifting import Lift, LiftSizeError, Monomials, svd_reduce
-from .reduction import ProjectedLift, pca_projection
+from .lifting import Lift, LiftSizeError, Monomials
+from .reduction import ProjectedLift, pca_projection, svd_reduce
 from .nonlinear import ContinuousKoopman, LogarithmError, NonlinearKoopman, generator
 from .regression import GramAccumulator
 from . import adaptive, distributed, recursive

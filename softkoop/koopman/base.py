@@ -3,7 +3,7 @@ snapshot state, histories, divergence checks and model files (on :class:`softkoo
 from __future__ import annotations
 
 import logging
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -31,8 +31,9 @@ class KoopmanModel(DynamicalModel):
     """Base class of the four realizations; see :class:`softkoop.LinearKoopman` for the parameters.
 
     Subclasses define ``_lift_vars`` (how many variables the lift takes), ``_lift_data`` (those
-    variables on the training pairs), ``_fit_pairs``, ``simulate`` and ``_array_shapes`` (the shapes
-    of their fitted arrays, for model files).
+    variables on the training pairs), ``_accumulate`` (the realization hook: the normal equations of
+    their regression), ``_fit_pairs`` (the solve through :meth:`_regress`, and the fitted arrays),
+    ``simulate`` and ``_array_shapes`` (the shapes of their fitted arrays, for model files).
 
     Parameters common to every realization: ``lift``, ``n_delays``, ``lam``, ``normalize``,
     ``chunk_size``, ``rcond`` (see :class:`~softkoop.LinearKoopman`) and
@@ -155,18 +156,20 @@ class KoopmanModel(DynamicalModel):
         """Whether the nonlinear features are built on PCA coordinates (``reduce`` was set)."""
         return getattr(self, "reduce_basis_", None) is not None
 
-    def _regress(self, pairs: SnapshotPairs, regressor: Callable, target: Callable, n_feat: int,
-                 n_targ: int) -> tuple[np.ndarray, GramAccumulator, np.ndarray]:
-        """Chunked least squares of ``target(x_next, u, w)`` on ``regressor(x, u, w)`` (lifting of the
-        next chunk overlaps the BLAS accumulation of the current one). Pairs that bring their own
-        ``accumulate_gram(regressor, target, n_feat, n_targ, chunk)`` (the sharded pairs of
-        :func:`softkoop.koopman.distributed.fit`) accumulate through it."""
-        from .regression import accumulate_pairs
+    def _accumulate(self, pairs: SnapshotPairs, chunk: int) -> GramAccumulator:  # pragma: no cover - abstract
+        """The realization hook: the normal equations of this realization's regression (its regressor
+        and target on ``pairs``), accumulated ``chunk`` pairs at a time. Every realization implements
+        it; :meth:`_regress` calls it (on every worker's files in a distributed fit) and solves."""
+        raise NotImplementedError
 
+    def _regress(self, pairs: SnapshotPairs, n_feat: int) -> tuple[np.ndarray, GramAccumulator, np.ndarray]:
+        """Least squares of the realization's target on its regressor (``n_feat`` columns, which set
+        the default chunk size) through the :meth:`_accumulate` hook. Pairs held elsewhere (the sharded
+        pairs of :func:`softkoop.koopman.distributed.fit`) run the hook where their data live and merge
+        the parts (their ``accumulate(hook, chunk)``)."""
         chunk = self.chunk_size or chunk_rows(n_feat)
-        source = getattr(pairs, "accumulate_gram", None)
-        acc = (source(regressor, target, n_feat, n_targ, chunk) if source is not None
-               else accumulate_pairs(pairs, regressor, target, n_feat, n_targ, chunk))
+        remote = getattr(pairs, "accumulate", None)
+        acc = remote(self._accumulate, chunk) if remote is not None else self._accumulate(pairs, chunk)
         coef, info = solve_normal(acc, lam=self.lam, rcond=self.rcond)
         dropped = info.dropped
         self.n_dropped_ = int(dropped.sum())

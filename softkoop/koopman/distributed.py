@@ -38,7 +38,7 @@ import numpy as np
 
 from ..data.snapshots import SnapshotPairs, snapshot_pairs
 from ..data.trajectory import Trajectory
-from .regression import GramAccumulator, accumulate_pairs
+from .regression import GramAccumulator
 
 __all__ = ["fit", "map_sweep", "save_trajectory", "load_trajectories"]
 
@@ -134,13 +134,15 @@ def _file_summary(file: str, model: Any) -> dict | None:
             "x": ext(P.x), "u": ext(P.u), "w": ext(P.w), "last_next": P.x_next[-1].copy()}
 
 
-def _partial_gram(files: Sequence[str], n_delays: int, regressor: Callable, target: Callable, n_feat: int,
-                  n_targ: int, chunk: int) -> GramAccumulator:
-    acc = GramAccumulator(n_feat, n_targ)
+def _partial_gram(files: Sequence[str], n_delays: int, accumulate: Callable,
+                  chunk: int) -> GramAccumulator | None:
+    """The model's realization hook over the files of one batch, merged (None: no usable file)."""
+    acc = None
     for f in files:                            # one file in memory at a time
         P = _file_pairs([f], n_delays)
         if P is not None:
-            acc.merge(accumulate_pairs(P, regressor, target, n_feat, n_targ, chunk))
+            part = accumulate(P, chunk)
+            acc = part if acc is None else acc.merge(part)
     return acc
 
 
@@ -148,7 +150,7 @@ def _partial_gram(files: Sequence[str], n_delays: int, regressor: Callable, targ
 @dataclass(frozen=True)
 class _ShardedPairs(SnapshotPairs):
     """A few representative rows (extremes) standing for all pairs in the files; the regression is
-    accumulated on the cluster through :meth:`accumulate_gram`."""
+    accumulated on the cluster through :meth:`accumulate` (the model's realization hook run on the workers)."""
 
     n_total: int = 0
     batches: tuple = ()
@@ -157,11 +159,15 @@ class _ShardedPairs(SnapshotPairs):
     def __len__(self) -> int:
         return self.n_total
 
-    def accumulate_gram(self, regressor: Callable, target: Callable, n_feat: int, n_targ: int,
-                        chunk: int) -> GramAccumulator:
-        parts = self.run(_partial_gram, self.batches, self.n_delays, regressor, target, n_feat, n_targ, chunk)
-        acc = GramAccumulator(n_feat, n_targ)
-        for part in parts:                     # in file order: the result does not depend on timing
+    def accumulate(self, accumulate: Callable, chunk: int) -> GramAccumulator:
+        """``accumulate(pairs, chunk)`` (the model's realization hook) on every batch of files, on the
+        cluster; the parts merged in file order (the result does not depend on timing)."""
+        parts = [p for p in self.run(_partial_gram, self.batches, self.n_delays, accumulate, chunk)
+                 if p is not None]
+        if not parts:
+            raise ValueError("files: expected at least one trajectory of n_delays + 2 samples, received none")
+        acc = parts[0]
+        for part in parts[1:]:
             acc.merge(part)
         return acc
 

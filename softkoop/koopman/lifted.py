@@ -11,13 +11,12 @@ of (3.49-3.55) (``projection=True``) and two ways to predict several steps:
 from __future__ import annotations
 
 import logging
-from concurrent.futures import ThreadPoolExecutor
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
 from .._validation import as_vector
-from .regression import GramAccumulator, solve_normal
+from .regression import GramAccumulator, pipelined, solve_normal
 from ..data.snapshots import SnapshotPairs
 from .base import KoopmanModel
 
@@ -120,49 +119,8 @@ def accumulate_lifted(pairs: SnapshotPairs, lift: Any, chunk: int, *, products: 
         acc.add_feature_major(Zt, cross)
 
     acc = GramAccumulator(nf, N)
-    _pipeline(range(0, K, chunk), make, consume, slots == 2)
+    pipelined(range(0, K, chunk), make, consume, slots == 2)
     return acc
-
-
-def _pipeline(starts: Sequence[int], make: Callable[[int, int], Any], consume: Callable[[Any, int], None],
-             overlap: bool) -> None:
-    """``consume(make(s, slot), slot)`` for each chunk start ``s``, in order. With ``overlap`` (and
-    two or more chunks) ``make`` runs one chunk ahead in a helper thread, alternating between slots
-    0 and 1 (two buffers), while ``consume`` (the BLAS accumulation) works on the other slot."""
-    starts = list(starts)
-    if not overlap or len(starts) < 2:
-        for s in starts:
-            consume(make(s, 0), 0)
-        return
-    with ThreadPoolExecutor(1, thread_name_prefix="softkoop-lift") as ex:
-        nxt = ex.submit(make, starts[0], 0)
-        for i, s in enumerate(starts[1:], 1):
-            cur, nxt = nxt.result(), ex.submit(make, s, i % 2)
-            consume(cur, (i - 1) % 2)
-        consume(nxt.result(), (len(starts) - 1) % 2)
-
-
-class _LiftedPairs:
-    """Snapshot pairs that :meth:`~softkoop.koopman.KoopmanModel._regress` accumulates through
-    :func:`accumulate_lifted` (its ``accumulate_gram`` hook), for the regressor and target of
-    :class:`LinearKoopman` (``products=False``) or :class:`BilinearKoopman` (``products=True``)."""
-
-    def __init__(self, pairs: SnapshotPairs, lift: Any, products: bool) -> None:
-        self.pairs, self.lift, self.products = pairs, lift, products
-
-    def accumulate_gram(self, regressor: Any, target: Any, n_feat: int, n_targ: int,
-                        chunk: int) -> GramAccumulator:
-        """:func:`accumulate_lifted` (``regressor`` and ``target`` are those it stands for)."""
-        acc = accumulate_lifted(self.pairs, self.lift, chunk, products=self.products)
-        if acc.shape != (n_feat, n_targ):
-            raise ValueError(f"n_feat, n_targ: expected {acc.shape} for this lift, received {(n_feat, n_targ)}")
-        return acc
-
-
-def _fast(pairs: Any, lift: Any, products: bool) -> Any:
-    """``pairs`` wrapped for :func:`accumulate_lifted`, unless they bring their own accumulation
-    (the sharded pairs of a distributed fit)."""
-    return pairs if hasattr(pairs, "accumulate_gram") else _LiftedPairs(pairs, lift, products)
 
 
 class _Lifted(KoopmanModel):
@@ -208,9 +166,7 @@ class _Lifted(KoopmanModel):
     def _project(self, coef: np.ndarray, acc: GramAccumulator) -> np.ndarray:
         """Projection operator P (3.51) from the Gram matrix: Omega = Phi coef, P^T = Omega^+ g(b)."""
         proj = GramAccumulator(coef.shape[1], coef.shape[1])
-        proj.G = coef.T @ acc.G @ coef
-        proj.R = coef.T @ acc.R
-        proj.count = acc.count
+        proj.add_gram(coef.T @ acc.G @ coef, coef.T @ acc.R, acc.count)
         Pt, _ = solve_normal(proj, rcond=self.rcond, drop_duplicates=False)
         return Pt.T
 
@@ -285,7 +241,7 @@ class LinearKoopman(_Lifted):
     P_ : ndarray, shape (N, N), or None
         Projection operator of (3.51) when ``projection=True``.
     lift_ : lift
-        The lift bound to the snapshot state (a :class:`~softkoop.koopman.lifting.ProjectedLift`
+        The lift bound to the snapshot state (a :class:`~softkoop.koopman.reduction.ProjectedLift`
         with ``reduce``): ``z = lift_(x)`` is what the MPC lifts.
     Ts_ : float
         Sampling period in s (``Ts`` is a read-only alias).
@@ -306,11 +262,13 @@ class LinearKoopman(_Lifted):
         """``dim psi`` as counted in Table 3.1: N + m."""
         return self.state_dim_ + self.n_inputs_
 
+    def _accumulate(self, pairs: SnapshotPairs, chunk: int) -> GramAccumulator:
+        """Target ``g(x_next)`` on the regressor ``[g(x); u]`` (3.20-3.21), by :func:`accumulate_lifted`."""
+        return accumulate_lifted(pairs, self.lift_, chunk)
+
     def _fit_pairs(self, pairs: SnapshotPairs) -> None:
-        g = self.lift_
-        N, m = g.n_features, self.n_inputs_
-        coef, acc, _ = self._regress(_fast(pairs, g, False), lambda x, u, w: np.hstack([g(x), u]),
-                                     lambda xn, u, w: g(xn), N + m, N)
+        N, m = self.lift_.n_features, self.n_inputs_
+        coef, acc, _ = self._regress(pairs, N + m)
         A, B = coef[:N].T, coef[N:].T
         self.P_ = None
         if self.projection:
@@ -357,15 +315,14 @@ class BilinearKoopman(_Lifted):
         """``dim psi`` after removing duplicate columns (Table 3.1): N (m + 1) with a constant."""
         return self.state_dim_ * (self.n_inputs_ + 1) + self.n_inputs_ - self.n_dropped_
 
+    def _accumulate(self, pairs: SnapshotPairs, chunk: int) -> GramAccumulator:
+        """Target ``g(x_next)`` on the regressor ``[g(x); u; g(x) u_1; ...; g(x) u_m]`` (3.29), by
+        :func:`accumulate_lifted`."""
+        return accumulate_lifted(pairs, self.lift_, chunk, products=True)
+
     def _fit_pairs(self, pairs: SnapshotPairs) -> None:
-        g = self.lift_
-        N, m = g.n_features, self.n_inputs_
-
-        def regressor(x, u, w):
-            G = g(x)
-            return np.hstack([G, u] + [G * u[:, [j]] for j in range(m)])
-
-        coef, acc, _ = self._regress(_fast(pairs, g, True), regressor, lambda xn, u, w: g(xn), N + m + N * m, N)
+        N, m = self.lift_.n_features, self.n_inputs_
+        coef, acc, _ = self._regress(pairs, N + m + N * m)
         A, B = coef[:N].T, coef[N:N + m].T
         H = np.stack([coef[N + m + j * N: N + m + (j + 1) * N].T for j in range(m)])
         self.P_ = None

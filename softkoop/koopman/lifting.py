@@ -27,10 +27,10 @@ from typing import Any, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
-from .._validation import as_array, as_matrix, check_int
+from .._validation import as_array, as_matrix, as_samples, check_int
 
-__all__ = ["Lift", "LiftSizeError", "MAX_FEATURES", "Monomials", "ReducedLift", "ProjectedLift", "svd_reduce",
-           "pca_projection", "n_monomials", "chunk_rows", "lift_from_dict", "register_lift"]
+__all__ = ["Lift", "LiftSizeError", "MAX_FEATURES", "Monomials", "n_monomials", "chunk_rows", "lift_from_dict",
+           "register_lift"]
 
 #: Largest number of features a lift may have (checked before any table is built): about
 #: 100 MB of exponent table at 100 variables; the thesis's largest basis has 1,008 (5.21).
@@ -101,20 +101,6 @@ def chunk_rows(n_features: int, budget_bytes: int = 1 << 25) -> int:
 def n_monomials(n_vars: int, degree: int) -> int:
     """Number of monomials in ``n_vars`` variables of total degree <= ``degree``: (n+rho)!/(n! rho!)."""
     return comb(n_vars + degree, degree)
-
-
-def _as_samples(name: str, X: Any, n_vars: int) -> tuple[np.ndarray, bool]:
-    if isinstance(X, np.ndarray) and X.shape == (n_vars,) and X.dtype == np.float64:
-        if not np.isfinite(X).all():
-            raise ValueError(f"{name}: expected finite values, received {int(np.sum(~np.isfinite(X)))} "
-                             "NaN or infinite entries")
-        return X[None, :], True  # the per-step path of a controller: no conversion needed
-    if np.iscomplexobj(X):
-        raise TypeError(f"{name}: expected real values, received a complex array")
-    arr = np.asarray(X, dtype=float)
-    single = arr.ndim == 1
-    arr = as_matrix(name, arr[None, :] if single else arr, cols=n_vars)
-    return arr, single
 
 
 @register_lift
@@ -269,7 +255,7 @@ class Monomials:
     def __call__(self, X: Any) -> np.ndarray:
         """Evaluate the basis: ``(k, n_vars) -> (k, n_features)`` (or 1-D in, 1-D out)."""
         self._require_bound()
-        X, single = _as_samples("X", X, self.n_vars)
+        X, single = as_samples("X", X, self.n_vars)
         if single:
             return self._one_sample(X[0])
         Zt = self._normalized_features(X)
@@ -283,7 +269,7 @@ class Monomials:
         one contiguous multiply). ``out`` needs unit-stride rows (a row slice of a larger buffer
         will do). Returns ``out``."""
         self._require_bound()
-        X, _ = _as_samples("X", X, self.n_vars)
+        X, _ = as_samples("X", X, self.n_vars)
         if out.shape != (self.n_features, X.shape[0]) or out.strides[1] != out.itemsize:
             raise ValueError(f"out: expected a float array of shape ({self.n_features}, {X.shape[0]}) with "
                              f"unit-stride rows, received shape {out.shape}, strides {out.strides}")
@@ -321,7 +307,7 @@ class Monomials:
     def jacobian(self, X: Any) -> np.ndarray:
         """Analytic d(psi)/dx: ``(n_vars,) -> (n_features, n_vars)`` or batched ``(k, N, n_vars)``."""
         self._require_bound()
-        X, single = _as_samples("X", X, self.n_vars)
+        X, single = as_samples("X", X, self.n_vars)
         Zn = self._normalized_features(X).T
         rows, cols, low, coef = self._jac
         J = np.zeros((X.shape[0], self.n_features, self.n_vars))
@@ -378,5 +364,3 @@ def lift_from_dict(d: dict) -> Any:
     except KeyError as exc:
         raise ValueError(f"d: expected the key {exc.args[0]!r} in a {kind} definition, received keys {sorted(d)}") from exc
 
-
-from .reduction import ProjectedLift, ReducedLift, pca_projection, svd_reduce  # noqa: E402  (they build on Monomials)

@@ -17,6 +17,7 @@ from .._model import ModelFileError
 from .._validation import as_vector
 from ..data.snapshots import SnapshotPairs, shift_state, state_names
 from .base import KoopmanModel
+from .regression import GramAccumulator, accumulate_pairs
 
 __all__ = ["NonlinearKoopman", "ContinuousKoopman", "LogarithmError", "generator"]
 
@@ -72,10 +73,14 @@ class NonlinearKoopman(_OutputInputLift):
 
     _array_attrs = ("W_",)
 
-    def _fit_pairs(self, pairs: SnapshotPairs) -> None:
+    def _accumulate(self, pairs: SnapshotPairs, chunk: int) -> GramAccumulator:
+        """Target ``y+`` (the first n columns of ``x_next``) on the regressor ``psi(x, u)``."""
         n = self.n_outputs_
-        self.W_, _, _ = self._regress(pairs, lambda x, u, w: self._psi(x, u),
-                                      lambda xn, u, w: xn[:, :n], self.lift_.n_features, n)
+        return accumulate_pairs(pairs, lambda x, u, w: self._psi(x, u), lambda xn, u, w: xn[:, :n],
+                                self.lift_.n_features, n, chunk)
+
+    def _fit_pairs(self, pairs: SnapshotPairs) -> None:
+        self.W_, _, _ = self._regress(pairs, self.lift_.n_features)
         self.state_dim_ = self.n_state_vars_
 
     def step_state(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
@@ -187,12 +192,18 @@ class ContinuousKoopman(_OutputInputLift):
         cfg.pop("n_delays")
         return {**cfg, "vector_field": self.vector_field}
 
+    def _accumulate(self, pairs: SnapshotPairs, chunk: int) -> GramAccumulator:
+        """Target ``psi(x_next, u)`` on the regressor ``psi(x, u)`` (the discrete Koopman matrix whose
+        logarithm gives the generator)."""
+        N = self.lift_.n_features
+        return accumulate_pairs(pairs, lambda x, u, w: self._psi(x, u), lambda xn, u, w: self._psi(xn, u),
+                                N, N, chunk)
+
     def _fit_pairs(self, pairs: SnapshotPairs) -> None:
         if self.vector_field not in ("lstsq", "output"):
             raise ValueError(f"vector_field: expected 'lstsq' or 'output', received {self.vector_field!r}")
         N, n = self.lift_.n_features, self.n_outputs_
-        K, _, dropped = self._regress(pairs, lambda x, u, w: self._psi(x, u),
-                                      lambda xn, u, w: self._psi(xn, u), N, N)
+        K, _, dropped = self._regress(pairs, N)
         if dropped[:n].any():
             raise ValueError(f"data: expected every output to vary independently, received outputs "
                              f"{np.flatnonzero(dropped[:n]).tolist()} constant or repeating another")

@@ -15,8 +15,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .._validation import as_array, as_matrix, check_int
-from .lifting import _as_samples, chunk_rows, lift_from_dict, register_lift
+from .._validation import as_array, as_matrix, as_samples, check_int
+from .lifting import chunk_rows, lift_from_dict, register_lift
 
 __all__ = ["ReducedLift", "svd_reduce", "ProjectedLift", "pca_projection"]
 
@@ -201,13 +201,13 @@ class ProjectedLift:
 
     def project(self, X: Any) -> np.ndarray:
         """``(X - center) @ P``: ``(k, n_vars) -> (k, r)`` (1-D in, 1-D out)."""
-        X, single = _as_samples("X", X, self.n_vars)
+        X, single = as_samples("X", X, self.n_vars)
         R = (X - self.center) @ self.P
         return R[0] if single else R
 
     def __call__(self, X: Any) -> np.ndarray:
         """Features ``[x; h((x - center) P)]``: ``(k, n_vars) -> (k, n_features)``."""
-        X2, single = _as_samples("X", X, self.n_vars)
+        X2, single = as_samples("X", X, self.n_vars)
         H = self.base((X2 - self.center) @ self.P)[:, self.base.n_vars:]
         out = np.concatenate([X2, H], axis=1)
         return out[0] if single else out

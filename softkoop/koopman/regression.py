@@ -10,8 +10,9 @@ solution's (3.13), its coefficients may differ from ``pinv(Phi) @ Y`` in directi
 from __future__ import annotations
 
 import logging
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 from scipy.linalg import blas
@@ -20,7 +21,7 @@ from .._validation import check_positive
 from .solvers import _min_norm_solve, _rank, lasso_gap, lasso_gram
 
 __all__ = ["GramAccumulator", "SolveInfo", "solve_normal", "lasso_gram", "lasso_gap", "duplicate_columns", "accumulate",
-           "accumulate_pairs"]
+           "accumulate_pairs", "pipelined"]
 
 log = logging.getLogger(__name__)
 
@@ -168,6 +169,23 @@ class GramAccumulator:
         self.R += cross
         self._counted(Phit.shape[1], "Phit/cross")
 
+    def add_gram(self, G: np.ndarray, R: np.ndarray, count: int, *, upper: bool = False) -> None:
+        """Add sums formed elsewhere: ``G = Phi^T Phi (n_features, n_features)`` and ``R = Phi^T Y
+        (n_features, n_targets)`` of ``count`` rows (for a caller that builds them by blocks, e.g. the
+        load-aware fit's Kronecker-structured sums). With ``upper`` only the upper triangle of ``G`` is
+        read (what ``dsyrk`` fills). Non-finite values are found as in :meth:`add`."""
+        nf, nt = self.R.shape
+        if G.shape != (nf, nf) or R.shape != (nf, nt):
+            raise ValueError(f"G/R: expected ({nf}, {nf}) and ({nf}, {nt}), received {G.shape} and {R.shape}")
+        if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 0:
+            raise ValueError(f"count: expected an integer >= 0, received {count!r}")
+        if upper:
+            G = np.triu(G)
+            self._sym = False                    # the lower triangle is rebuilt from the upper on access
+        self._G += G
+        self.R += R
+        self._counted(int(count), "G/R")
+
     def scaled(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(G_s, R_s, scale)`` with unit-RMS columns: ``G_s = D G D``, ``R_s = D R``."""
         n = self.weight if self.weight > 0 else max(self.count, 1)
@@ -310,25 +328,32 @@ def accumulate_pairs(pairs: Any, regressor: Callable, target: Callable, n_featur
     acc = GramAccumulator(n_features, n_targets)
     K = len(pairs)
 
-    def make(s: int) -> tuple[np.ndarray, np.ndarray]:
+    def make(s: int, slot: int) -> tuple[np.ndarray, np.ndarray]:
         sl = slice(s, min(K, s + chunk))
         w = None if pairs.w is None else pairs.w[sl]
         return regressor(pairs.x[sl], pairs.u[sl], w), target(pairs.x_next[sl], pairs.u[sl], w)
 
-    starts = list(range(0, K, chunk))
+    pipelined(range(0, K, chunk), make, lambda data, slot: acc.add(*data), overlap)
+    return acc
+
+
+def pipelined(starts: Sequence[int], make: Callable[[int, int], Any], consume: Callable[[Any, int], None],
+              overlap: bool) -> None:
+    """``consume(make(s, slot), slot)`` for each chunk start ``s``, in order: the loop of every chunked
+    accumulation. With ``overlap`` (and two or more chunks) ``make`` (the lifting) runs one chunk ahead
+    in a helper thread, alternating between slots 0 and 1 (two buffers), while ``consume`` (the BLAS
+    accumulation, which releases the GIL) works on the other slot; at most two chunks are alive."""
+    starts = list(starts)
     if not overlap or len(starts) < 2:
         for s in starts:
-            acc.add(*make(s))
-        return acc
-    from concurrent.futures import ThreadPoolExecutor
-
+            consume(make(s, 0), 0)
+        return
     with ThreadPoolExecutor(1, thread_name_prefix="softkoop-lift") as ex:
-        nxt = ex.submit(make, starts[0])
-        for s in starts[1:]:
-            cur, nxt = nxt.result(), ex.submit(make, s)
-            acc.add(*cur)
-        acc.add(*nxt.result())
-    return acc
+        nxt = ex.submit(make, starts[0], 0)
+        for i, s in enumerate(starts[1:], 1):
+            cur, nxt = nxt.result(), ex.submit(make, s, i % 2)
+            consume(cur, (i - 1) % 2)
+        consume(nxt.result(), (len(starts) - 1) % 2)
 
 
 def accumulate(chunks: Iterable[tuple[np.ndarray, np.ndarray]], n_features: int, n_targets: int) -> GramAccumulator:

@@ -16,9 +16,9 @@ import numpy as np
 from scipy.linalg import blas
 
 from .._validation import as_matrix, check_int
-from ..koopman.lifted import _pipeline
-from ..koopman.lifting import ReducedLift, lift_from_dict, register_lift
-from ..koopman.regression import GramAccumulator
+from ..koopman.lifting import lift_from_dict, register_lift
+from ..koopman.reduction import ReducedLift
+from ..koopman.regression import GramAccumulator, pipelined
 
 __all__ = ["LoadDimensionError", "LoadLift", "augment_load", "check_load", "load_lift", "gamma_matrix",
            "accumulate_load_lifted"]
@@ -281,36 +281,8 @@ def accumulate_load_lifted(pairs: Any, lift: Any, chunk: int, *, overlap: bool =
             i, dY = fix
             R[:] += np.hstack([load_lift(B[i, :N], w[i]), B[i, N:]]).T @ dY
 
-    _pipeline(range(0, K, chunk), make, lambda chunk_data, slot: add(*chunk_data, slot), len(bufs) == 2)
+    pipelined(range(0, K, chunk), make, lambda chunk_data, slot: add(*chunk_data, slot), len(bufs) == 2)
     flush()
-    if not (np.isfinite(np.diagonal(G)).all() and np.isfinite(R).all()):
-        raise ValueError("pairs: expected finite lifted data, received NaN or inf "
-                         "(check the snapshots, or lower the degree of the lift)")
     acc = GramAccumulator(L + m, N)
-    acc.G, acc.R, acc.count, acc.weight = np.triu(G) + np.triu(G, 1).T, R, K, float(K)
+    acc.add_gram(G, R, K, upper=True)
     return acc
-
-
-class _LoadLiftedPairs:
-    """Snapshot pairs that :meth:`~softkoop.koopman.KoopmanModel._regress` accumulates through
-    :func:`accumulate_load_lifted` (its ``accumulate_gram`` hook): for the regressor
-    ``[gamma(x, w); u]`` and the target ``g(x_next)`` of :class:`~softkoop.loads.LoadedLinearKoopman`.
-
-    Parameters
-    ----------
-    pairs : SnapshotPairs
-    lift : lift
-        The base basis g, bound.
-    """
-
-    def __init__(self, pairs: Any, lift: Any) -> None:
-        self.pairs, self.lift = pairs, lift
-
-    def accumulate_gram(self, regressor: Any, target: Any, n_feat: int, n_targ: int,
-                        chunk: int) -> GramAccumulator:
-        """:func:`accumulate_load_lifted` (``regressor`` and ``target`` are those it stands for)."""
-        acc = accumulate_load_lifted(self.pairs, self.lift, chunk)
-        if acc.shape != (n_feat, n_targ):
-            raise ValueError(f"n_feat, n_targ: expected {acc.shape} for this lift and load, "
-                             f"received {(n_feat, n_targ)}")
-        return acc

@@ -27,7 +27,8 @@ from .._validation import as_matrix
 from ..koopman import BilinearKoopman, LinearKoopman, NonlinearKoopman
 from ..data.snapshots import SnapshotPairs
 from ..data.trajectory import Trajectory
-from .lifting import LoadDimensionError, _LoadLiftedPairs, augment_load, check_load, load_lift
+from ..koopman.regression import GramAccumulator, accumulate_pairs
+from .lifting import LoadDimensionError, accumulate_load_lifted, augment_load, check_load, load_lift
 
 __all__ = ["LoadedLinearKoopman", "LoadedBilinearKoopman", "LoadedNonlinearKoopman"]
 
@@ -206,16 +207,16 @@ class LoadedLinearKoopman(_LoadedLifted, LinearKoopman):
         """``dim psi = N (p + 1) + m`` (5.24: 2 * 111 + 9 = 231)."""
         return self.state_dim_ * (self.n_loads_ + 1) + self.n_inputs_
 
+    def _accumulate(self, pairs: SnapshotPairs, chunk: int) -> GramAccumulator:
+        """Target ``g(x_next)`` on the regressor ``[gamma(x, w); u]`` (5.1-5.3), by
+        :func:`~softkoop.loads.lifting.accumulate_load_lifted` (each state lifted once, the rows of one
+        load grouped)."""
+        return accumulate_load_lifted(pairs, self.lift_, chunk)
+
     def _fit_pairs(self, pairs: SnapshotPairs) -> None:
         p = self._pair_loads(pairs)
-        g = self.lift_
-        N, m = g.n_features, self.n_inputs_
-        # each state lifted once, rows of one load grouped (accumulate_load_lifted); distributed pairs
-        # accumulate the regressor and target functions themselves
-        own = hasattr(pairs, "accumulate_gram")
-        coef, _, _ = self._regress(pairs if own else _LoadLiftedPairs(pairs, g),
-                                   lambda x, u, w: np.hstack([load_lift(g(x), w), u]),
-                                   lambda xn, u, w: g(xn), N * (p + 1) + m, N)
+        N, m = self.lift_.n_features, self.n_inputs_
+        coef, _, _ = self._regress(pairs, N * (p + 1) + m)
         self.A_w_ = np.stack([coef[i * N:(i + 1) * N].T for i in range(p + 1)])
         self.B_ = coef[N * (p + 1):].T
         self.P_ = None
@@ -253,17 +254,22 @@ class LoadedBilinearKoopman(_LoadedLifted, BilinearKoopman):
         super()._after_load()
         self.H_ = self.H_w_[:, 0]
 
-    def _fit_pairs(self, pairs: SnapshotPairs) -> None:
-        p = self._pair_loads(pairs)
-        g = self.lift_
-        N, m = g.n_features, self.n_inputs_
-        L = N * (p + 1)
+    def _accumulate(self, pairs: SnapshotPairs, chunk: int) -> GramAccumulator:
+        """Target ``g(x_next)`` on the regressor ``[gamma; u; gamma u_1; ...; gamma u_m]`` (5.8-5.9)."""
+        g, m, N = self.lift_, self.n_inputs_, self.lift_.n_features
+        L = N * (pairs.w.shape[1] + 1)
 
         def regressor(x, u, w):
             Gam = load_lift(g(x), w)
             return np.hstack([Gam, u] + [Gam * u[:, [j]] for j in range(m)])
 
-        coef, _, _ = self._regress(pairs, regressor, lambda xn, u, w: g(xn), L * (m + 1) + m, N)
+        return accumulate_pairs(pairs, regressor, lambda xn, u, w: g(xn), L * (m + 1) + m, N, chunk)
+
+    def _fit_pairs(self, pairs: SnapshotPairs) -> None:
+        p = self._pair_loads(pairs)
+        N, m = self.lift_.n_features, self.n_inputs_
+        L = N * (p + 1)
+        coef, _, _ = self._regress(pairs, L * (m + 1) + m)
         self.A_w_ = np.stack([coef[i * N:(i + 1) * N].T for i in range(p + 1)])
         self.B_ = coef[L:L + m].T
         off = L + m
@@ -309,11 +315,16 @@ class LoadedNonlinearKoopman(_Loaded, NonlinearKoopman):
         super()._after_load()
         self.W_ = self.W_w_[0]
 
+    def _accumulate(self, pairs: SnapshotPairs, chunk: int) -> GramAccumulator:
+        """Target ``y+`` on the regressor ``gamma(x, u, w) = load_lift(psi(x, u), w)`` (5.13-5.16)."""
+        n, Np = self.n_outputs_, self.lift_.n_features
+        return accumulate_pairs(pairs, lambda x, u, w: load_lift(self._psi(x, u), w), lambda xn, u, w: xn[:, :n],
+                                Np * (pairs.w.shape[1] + 1), n, chunk)
+
     def _fit_pairs(self, pairs: SnapshotPairs) -> None:
         p = self._pair_loads(pairs)
-        n, Np = self.n_outputs_, self.lift_.n_features
-        coef, _, _ = self._regress(pairs, lambda x, u, w: load_lift(self._psi(x, u), w),
-                                   lambda xn, u, w: xn[:, :n], Np * (p + 1), n)
+        Np = self.lift_.n_features
+        coef, _, _ = self._regress(pairs, Np * (p + 1))
         self.W_w_ = np.stack([coef[i * Np:(i + 1) * Np] for i in range(p + 1)])
         self.W_ = self.W_w_[0]
         self.state_dim_ = self.n_state_vars_
