@@ -2,7 +2,7 @@
 
 Each page shows the subpackage's docstring, a summary table of its public names (autosummary), then
 every public class (with its methods) and function once, under the name users import it by
-(``softkoop.koopman.LinearKoopman``). Modules listed in ``__all__`` (``softkoop.fluid.designs``,
+(``softkoop.koopman.LinearKoopman``); plus the "What moved" page (:func:`moved_page`). Modules listed in ``__all__`` (``softkoop.fluid.designs``,
 ``softkoop.analysis.characterization`` ...) and other public modules that add objects (e.g.
 ``softkoop.analysis.tables``) get a section with the objects they add. The pages are
 build outputs (``make clean`` removes them); ``book/api/index.md`` is written by hand.
@@ -78,13 +78,23 @@ def page(sub: str) -> str:
     return "\n".join(out) + "\n"
 
 
+def moved_page() -> str:
+    """The MyST source of the "What moved" page, from the table the old import paths resolve through."""
+    from softkoop._moved import as_markdown_table
+
+    return ("# What moved\n\nOld import paths and names, and where they live now. An old module path still "
+            "imports (the new module, with a `DeprecationWarning` naming it); a removed module, a name that "
+            "left its module and a renamed argument fail with an error naming the replacement. The table "
+            "is `softkoop._moved.MOVED`, the same one the import hook reads.\n\n" + as_markdown_table())
+
+
 def write_pages(subpackages: tuple[str, ...]) -> list[Path]:
-    """Write one page per subpackage into ``book/api/`` (only when its text changed)."""
+    """Write one page per subpackage into ``book/api/`` and the "What moved" page ``moved.md`` (each
+    only when its text changed)."""
     API.mkdir(exist_ok=True)
     paths = []
-    for sub in subpackages:
-        path = API / f"{sub}.md"
-        text = page(sub)
+    for name, text in [*((sub, page(sub)) for sub in subpackages), ("moved", moved_page())]:
+        path = API / f"{name}.md"
         if not path.exists() or path.read_text() != text:
             path.write_text(text)
         paths.append(path)

@@ -29,10 +29,15 @@ from __future__ import annotations
 
 import importlib
 import logging
-import warnings
+from importlib.metadata import PackageNotFoundError, version as _dist_version
 from typing import Any
 
-from . import _thesis_index
+try:
+    __version__ = _dist_version("softkoop")   # the one version: pyproject.toml's, as installed
+except PackageNotFoundError:                  # a source tree that was never installed (pip install -e .)
+    __version__ = "0+unknown"
+
+from . import _moved, _thesis_index
 from .data.trajectory import Trajectory
 from ._model import ModelFileError
 from .koopman import BilinearKoopman, ContinuousKoopman, LinearKoopman, NonlinearKoopman, load_model
@@ -40,32 +45,21 @@ from .koopman.lifting import Monomials
 from .koopman.reduction import svd_reduce
 
 __doc__ += _thesis_index.as_rst_table()
-__version__ = "0.2.0"
 
 _SUBPACKAGES = ("data", "koopman", "mpc", "loads", "baselines", "fluid", "systems", "hardware", "analysis")
-
-# Module paths of the 0.1 layout, kept one release as deprecated attributes (``sk.lifting`` ...).
-_MOVED = {
-    "trajectory": "data.trajectory", "snapshots": "data.snapshots", "inputs": "data.inputs",
-    "collect": "data.collect", "datasets": "data.datasets", "references": "data.references",
-    "lifting": "koopman.lifting", "regression": "koopman.regression", "lmpc": "mpc.lmpc",
-    "closed_loop": "mpc.closed_loop", "evaluation": "analysis.evaluation",
-    "characterization": "analysis.characterization", "metrics": "analysis.metrics",
-    "results": "analysis.results",
-}
 
 __all__ = ["Trajectory", "Monomials", "svd_reduce", "LinearKoopman", "BilinearKoopman", "NonlinearKoopman",
            "ContinuousKoopman", "load_model", "ModelFileError", "__version__", *_SUBPACKAGES]
 
+_moved.install()   # old module paths (softkoop.lmpc, softkoop.metrics ...) resolve with a DeprecationWarning
 logging.getLogger(__name__).addHandler(logging.NullHandler())
 
 
 def __getattr__(name: str) -> Any:
     if name in _SUBPACKAGES:
         return importlib.import_module(f".{name}", __name__)
-    if name in _MOVED:
-        warnings.warn(f"softkoop.{name} moved to softkoop.{_MOVED[name]} in 0.2", DeprecationWarning, stacklevel=2)
-        return importlib.import_module(f".{_MOVED[name]}", __name__)
+    if f"{__name__}.{name}" in _moved.MOVED:   # sk.lmpc: through the finder, with its warning
+        return importlib.import_module(f"{__name__}.{name}")
     raise AttributeError(f"module 'softkoop' has no attribute {name!r}")
 
 

@@ -359,4 +359,4 @@ def test_lifting_and_reduction_form_no_circle():
     assert not [i for i in imports(lifting) if "reduction" in (i[0] or "")]
     assert not [i for i in imports(reduction) if "lifting" in (i[0] or "") and i[1].startswith("_")]
     assert not {"svd_reduce", "ReducedLift", "ProjectedLift", "pca_projection"} & set(lifting.__all__)
-    assert not hasattr(lifting, "svd_reduce")
+    assert "svd_reduce" not in vars(lifting)

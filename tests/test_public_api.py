@@ -1,5 +1,5 @@
 """The public surface: every subpackage is an attribute of softkoop, every name in every ``__all__``
-imports, and the 0.1 module paths still resolve (with a DeprecationWarning)."""
+imports (the old module paths: tests/test_moved.py)."""
 import importlib
 import pkgutil
 import subprocess
@@ -42,12 +42,6 @@ def test_estimators_and_data_type_at_the_top():
         assert name in sk.__all__ and hasattr(sk, name)
 
 
-@pytest.mark.parametrize("old,new", sorted(sk._MOVED.items()))
-def test_old_module_paths_warn_and_resolve(old, new):
-    with pytest.warns(DeprecationWarning, match=f"softkoop.{old} moved to softkoop.{new}"):
-        assert getattr(sk, old) is importlib.import_module(f"softkoop.{new}")
-
-
 def test_unknown_attribute_is_named():
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         sk.nope  # noqa: B018
@@ -56,3 +50,14 @@ def test_unknown_attribute_is_named():
 def test_python_m_softkoop_runs():
     run = subprocess.run([sys.executable, "-m", "softkoop", "--help"], capture_output=True, text=True, timeout=60)
     assert run.returncode == 0 and "usage: softkoop" in run.stdout
+
+
+def test_the_version_is_the_package_metadata_only():
+    """One version: pyproject.toml's, read from the installed metadata (no second literal in the package)."""
+    import re
+    from importlib.metadata import version
+
+    assert sk.__version__ == version("softkoop")
+    literal = re.compile(r"""(__version__|softkoop_version\W+)\s*[=:]\s*['"]\d+\.\d+""")
+    assert not [p for p in PKG.rglob("*.py") if literal.search(p.read_text())]
+    assert re.search(r'^version = "\d+\.\d+\.\d+"$', (PKG.parent / "pyproject.toml").read_text(), re.M)

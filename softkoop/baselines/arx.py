@@ -42,6 +42,7 @@ from sklearn.neural_network import MLPRegressor
 from sklearn.preprocessing import StandardScaler
 from threadpoolctl import threadpool_limits
 
+from .._moved import renamed_arguments
 from .._validation import check_int, check_positive
 from ..data.trajectory import Trajectory
 from ._common import BaselineModel, validation_split
@@ -337,6 +338,7 @@ class NARX(_NetworkMixin, _LaggedModel):
         return self._net_function()
 
 
+@renamed_arguments("softkoop.baselines.NLARX")   # NLARX(degree=...): the polynomial NLARX was dropped
 class NLARX(_NetworkMixin, _LaggedModel):
     __doc__ = f"""Nonlinear ARX with MATLAB's default sigmoid-network nonlinearity: linear ARX + sigmoid network.
 

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import scipy.signal
 
+from .._moved import renamed_attribute
 from .._validation import check_int
 from ..data.trajectory import Trajectory
 from ._common import BaselineModel
@@ -81,6 +82,10 @@ class SubspaceModel(BaselineModel):
     Ts_ : float
         Median sampling period of the training data, s.
     """
+
+    def __getattr__(self, name: str) -> Any:
+        # only reached for a missing attribute: a renamed one (n_history -> n_delays) says so
+        raise renamed_attribute("softkoop.baselines.SubspaceModel", name)
 
     def __init__(self, order: int = 4, block_rows: int = 10, center: bool = True) -> None:
         self.order = order

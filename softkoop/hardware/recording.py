@@ -24,11 +24,11 @@ import logging
 import os
 import sqlite3
 import time
-from importlib import metadata as _md
 from pathlib import Path
 
 import numpy as np
 
+from .. import __version__
 from .._validation import check_int
 from ..data.trajectory import Trajectory
 from .safety import Fault
@@ -56,13 +56,6 @@ def _check_db_path(path) -> Path:
         raise ValueError(f"path: expected a database path not ending in .json (that name is for sidecars), "
                          f"received {str(p)!r}")
     return p
-
-
-def _version() -> str:
-    try:
-        return _md.version("softkoop")
-    except _md.PackageNotFoundError:
-        return "unknown"
 
 
 class Recorder:
@@ -109,7 +102,7 @@ class Recorder:
         self._db.execute(f"PRAGMA synchronous={synchronous}")
         self._db.execute("CREATE TABLE ticks (" + ", ".join(f"{c} {t}" for c, t in zip(self.columns, types)) + ")")
         self._insert = f"INSERT INTO ticks VALUES ({', '.join('?' * len(self.columns))})"
-        side = {"format": "softkoop.hardware.recording/1", "softkoop_version": _version(),
+        side = {"format": "softkoop.hardware.recording/1", "softkoop_version": __version__,
                 "created_wall": time.time(), "n_inputs": self.n_inputs, "n_outputs": self.n_outputs,
                 "columns": self.columns, "metadata": metadata or {}}
         tmp = Path(str(sidecar_path(self.path)) + ".tmp")

@@ -27,6 +27,7 @@ from typing import Any, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
+from .._moved import moved_names
 from .._validation import as_array, as_matrix, as_samples, check_int
 
 __all__ = ["Lift", "LiftSizeError", "MAX_FEATURES", "Monomials", "n_monomials", "chunk_rows", "lift_from_dict",
@@ -364,3 +365,5 @@ def lift_from_dict(d: dict) -> Any:
     except KeyError as exc:
         raise ValueError(f"d: expected the key {exc.args[0]!r} in a {kind} definition, received keys {sorted(d)}") from exc
 
+
+__getattr__ = moved_names(__name__)  # svd_reduce & co. moved to .reduction: the error names it
