@@ -183,7 +183,7 @@ def test_kl_controller_uses_the_observer_estimate_and_tracks(cls, bilinear):
     np.testing.assert_allclose(ctrl.w, w_true, atol=1e-6)
     mats = model.matrices(w_true)
     np.testing.assert_allclose(ctrl.inner.A, mats[0], atol=1e-6)
-    assert ctrl.n_rebuilds >= 2
+    assert ctrl.n_updates >= 2
     assert res.errors[-10:].max() < 1e-3
 
 

@@ -63,7 +63,7 @@ def test_a_load_change_updates_the_inner_model_in_place(models, kind):
     ctl.observe_applied(ctl.last_result.u)
     u_prev = ctl.last_result.u.copy()
     ctl.set_load([0.6])
-    assert ctl.inner is inner and ctl.inner._solver is solver and ctl.n_rebuilds == 1
+    assert ctl.inner is inner and ctl.inner._solver is solver and ctl.n_updates == 1
     mats = model.matrices([0.6])
     np.testing.assert_allclose(ctl.inner.A, mats[0])
     got = ctl.step(y, ref)
@@ -75,7 +75,7 @@ def test_a_load_change_updates_the_inner_model_in_place(models, kind):
     want = fresh.step(y, ref)
     assert got.status is SolveStatus.OPTIMAL and want.status is SolveStatus.OPTIMAL
     np.testing.assert_allclose(got.u_plan, want.u_plan, atol=1e-9)
-    assert ctl.rebuild_time > 0
+    assert ctl.update_time > 0
 
 
 def test_reset_returns_to_the_initial_load(models):

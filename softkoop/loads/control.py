@@ -52,10 +52,10 @@ class KLMPC:
         Load the inner controller's model is at.
     estimating : bool
         Step the observer (set False to freeze the estimate, as Ch. 5.3.6 does before drop-off).
-    n_rebuilds : int
-        Number of model updates since construction (``set_model`` calls after a load change;
-        the name is kept from when each update rebuilt the inner controller).
-    rebuild_time : float
+    n_updates : int
+        Number of model updates since construction (the inner controller's ``set_model`` after a load
+        change).
+    update_time : float
         Total wall time of those updates, s (matrices at the new load plus ``set_model``).
     """
 
@@ -97,7 +97,7 @@ class KLMPC:
         self.output_selection = self.inner.output_selection
         self.u_bounds = self.inner.u_bounds
         self.w = np.array(self._w_init, dtype=float)
-        self.n_rebuilds, self.rebuild_time = 0, 0.0
+        self.n_updates, self.update_time = 0, 0.0
         self.reset()
 
     # -- the load -----------------------------------------------------------------------------
@@ -106,8 +106,8 @@ class KLMPC:
         mats = self.model.matrices(w)
         self.inner.set_model(mats[0], mats[1], mats[2] if self._bilinear else None)
         self.w = np.array(w, dtype=float)
-        self.n_rebuilds += 1
-        self.rebuild_time += time.perf_counter() - t0
+        self.n_updates += 1
+        self.update_time += time.perf_counter() - t0
 
     def set_load(self, w: Any) -> None:
         """Use the load ``w (p,)`` from now on (the inner controller's model is updated in place)."""

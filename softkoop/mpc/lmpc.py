@@ -1,8 +1,7 @@
 """L-MPC of thesis Ch. 4.3.5 and Ch. 5.3: linear MPC on a subspace-identified state-space model.
 
-This is the package's one L-MPC (Ch. 4.3 and Ch. 5.3 both use :func:`subspace_mpc`; the former
-``softkoop.loads.baseline.subspace_mpc`` was the same method with a fixed 10-sample window, which
-is ``n_past=10`` here).
+This is the package's one L-MPC: Ch. 4.3 and Ch. 5.3 both use :func:`subspace_mpc` (Ch. 5.3's
+10-sample estimator window is ``n_past=10``).
 
 The thesis's L-MPC is K-MPC with the linear state-space model in place of the lifted model. Two
 things differ from a Koopman model and are handled here, so that :class:`softkoop.mpc.KMPC` can be
