@@ -3,8 +3,8 @@
 ``softkoop.data.datasets.locate`` looks in ``$SOFTKOOP_DATA``, then the user cache, then downloads
 with a checksum. A checkout that has the read-only copy in ``../shared/data`` beside it uses that as
 ``$SOFTKOOP_DATA`` (unless set); a newcomer's clone without it gets the cache or the download. Tests
-that need the files take the :func:`thesis_data` fixture: where no copy can be had, each of them fails
-with one message that says what to set.
+that need the files take the :func:`thesis_data` fixture: where no copy can be had, each of them is
+skipped with one line that says what to set (under ``CI=true`` they fail instead: CI must run them).
 """
 from __future__ import annotations
 
@@ -38,21 +38,24 @@ def _sigint_raises_keyboardinterrupt():
 def thesis_data() -> dict[str, Path]:
     """Paths of every public data file of :data:`softkoop.data.datasets.FILES`, keyed by file name.
 
-    Found in ``$SOFTKOOP_DATA``, the cache, or downloaded (checksum verified). Fails the requesting
-    test, with a message naming what to set, when a file can be had from none of them.
+    Found in ``$SOFTKOOP_DATA``, the cache, or downloaded (checksum verified; one attempt per session).
+    When a file can be had from none of them the requesting test is skipped with a one-line reason
+    naming what to set, except under ``CI=true``, where the data must be there and the test fails.
     """
     from softkoop.data import datasets
 
-    if _unavailable:
-        pytest.fail(_unavailable[0], pytrace=False)
-    try:
-        return {name: datasets.locate(name, timeout=_DATA_TIMEOUT) for name in datasets.FILES}
-    except FileNotFoundError as exc:
-        _unavailable.append(
-            "the thesis's public data files are not available: set SOFTKOOP_DATA to a folder holding "
-            f"{', '.join(sorted(datasets.FILES))} (checksums in softkoop.data.datasets.FILES), or put them "
-            f"in {datasets.cache_dir()}, or allow the download from {datasets.REPOSITORY}. Details: {exc}")
-    pytest.fail(_unavailable[0], pytrace=False)
+    if not _unavailable:
+        try:
+            return {name: datasets.locate(name, timeout=_DATA_TIMEOUT) for name in datasets.FILES}
+        except FileNotFoundError as exc:
+            cause = exc.__cause__ if exc.__cause__ is not None else exc
+            _unavailable.append(
+                f"thesis data not available (set SOFTKOOP_DATA to a folder with {', '.join(sorted(datasets.FILES))}, "
+                f"put them in {datasets.cache_dir()}, or allow the download from {datasets.REPOSITORY}): "
+                + " ".join(str(cause).split()))
+    if os.environ.get("CI", "").strip().lower() in ("true", "1"):
+        pytest.fail(f"CI=true: {_unavailable[0]}", pytrace=False)
+    pytest.skip(_unavailable[0])
 
 
 @pytest.fixture()

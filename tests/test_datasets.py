@@ -134,17 +134,30 @@ def test_missing_file_names_the_three_places(nowhere, monkeypatch):
         datasets.locate("nope.mat")
 
 
-def test_newcomer_without_data_gets_one_message(tmp_path):
-    """A clone with no local copy, an empty cache and no network: the data tests fail, each with the
-    one message saying what to set (not a KeyError or a bare FileNotFoundError)."""
-    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST_")}
+@pytest.mark.parametrize("ci", [None, "true"])
+def test_newcomer_without_data_sees_the_data_tests_skipped_by_name(tmp_path, ci):
+    """A clone with no local copy, an empty cache and no network: each data test is skipped with one
+    line saying what to set (not a KeyError, a bare FileNotFoundError or a urllib traceback); under
+    CI=true the same tests fail with that line, since CI must run them."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST_") and k != "CI"}
     env.update(SOFTKOOP_DATA=str(tmp_path / "empty"), XDG_CACHE_HOME=str(tmp_path / "cache"),
                https_proxy="http://127.0.0.1:9", HTTPS_PROXY="http://127.0.0.1:9")   # refused at once
+    if ci:
+        env["CI"] = ci
     (tmp_path / "empty").mkdir()
+    refs = str(Path(__file__).with_name("test_references.py"))
     tests = [f"{__file__}::test_pinned_checksums_match_shared_files",
-             f"{__file__}::test_load_soft_arm_shapes_and_units"]
-    run = subprocess.run([sys.executable, "-m", "pytest", "-q", "-rN", "-p", "no:cacheprovider", *tests],
+             f"{__file__}::test_load_soft_arm_shapes_and_units", f"{refs}::test_from_mat_matches_thesis_way_points"]
+    run = subprocess.run([sys.executable, "-m", "pytest", "-q", "-rsE", "-p", "no:cacheprovider", *tests],
                          capture_output=True, text=True, env=env, timeout=120)
-    assert run.returncode == 1, run.stdout[-2000:]
-    assert run.stdout.count("set SOFTKOOP_DATA to a folder holding") == 2, run.stdout[-2000:]
-    assert "KeyError" not in run.stdout and "2 errors" in run.stdout
+    out = run.stdout
+    lines = [ln for ln in out.splitlines() if "thesis data not available (set SOFTKOOP_DATA to a folder with" in ln]
+    assert "KeyError" not in out and "Traceback" not in out and "urllib" not in out, out[-3000:]
+    if ci:
+        assert run.returncode == 1 and "3 errors" in out, out[-3000:]
+        body = [ln for ln in lines if ln.startswith("CI=true: thesis data not available")]   # one per error
+        assert len(body) == 3 and all("Connection refused" in ln for ln in body), out[-3000:]
+    else:
+        assert run.returncode == 0 and "3 skipped" in out, out[-3000:]
+        assert len(lines) == 3 and all(ln.startswith("SKIPPED [1] ") for ln in lines), out[-3000:]
+        assert all("Connection refused" in ln for ln in lines)       # the cause, on the same line

@@ -70,7 +70,7 @@ def test_three_link_m_is_reachable_and_starts_hanging():
     assert np.linalg.norm(ref.y[corner:], axis=1).max() < 0.93
 
 
-def test_from_mat_matches_thesis_way_points():
+def test_from_mat_matches_thesis_way_points(thesis_data):
     ref = R.from_mat("star", Ts=0.083)          # Ch. 4.3.5 task 2: 120 s
     assert ref.name == "star_c11_8x8_120sec" and ref.duration == pytest.approx(120.0, abs=0.083)
     k = round(12.0 / 0.083 * 5)                  # way points every 12 s; 5th at 60 s = (5, -3.667) in
@@ -121,7 +121,7 @@ def test_bad_arguments():
         R.pacman(0.1, 1.0, mouth=7.0)
 
 
-def test_from_mat_takes_the_unit_explicitly(tmp_path, caplog):
+def test_from_mat_takes_the_unit_explicitly(tmp_path):
     # issue 12: a file in metres must not become a 2.5 cm block M by a silent inch default
     path = tmp_path / "my_square.mat"
     way = np.array([[0.0, 0.0], [0.1, 0.0], [0.1, 0.1], [0.0, 0.1]])      # a 10 cm square, metres
@@ -136,6 +136,9 @@ def test_from_mat_takes_the_unit_explicitly(tmp_path, caplog):
         R.from_mat(path, Ts=0.5, unit="feet")
     with pytest.raises(ValueError, match="unit: expected a finite number > 0"):
         R.from_mat(path, Ts=0.5, unit=-1.0)
+
+
+def test_from_mat_logs_the_inch_unit_it_chose_for_a_thesis_file(caplog, thesis_data):
     # the thesis's own files are in inches: "auto" says so in the log
     with caplog.at_level(logging.INFO, logger="softkoop.data.references"):
         star = R.from_mat("star", Ts=0.083)
