@@ -9,7 +9,9 @@
   removed: importing it raises :class:`MovedError` with the text after the dash;
 * a **name** (``"softkoop.koopman.lifting.svd_reduce"``): the module that lost it installs
   ``__getattr__ = moved_names(__name__)``, and ``from softkoop.koopman.lifting import svd_reduce`` raises
-  :class:`MovedError` naming the new place (no import of the new place: no circle);
+  :class:`MovedError` naming the new place (no import of the new place: no circle); with
+  ``moved_names(__name__, resolve=True)`` the name is imported from its new place with a
+  ``DeprecationWarning`` instead;
 * a renamed **argument** or **attribute** (``"softkoop.baselines.NLARX(degree=...)"``,
   ``"softkoop.baselines.SubspaceModel.n_history"``): ``@renamed_arguments("softkoop.baselines.NLARX")`` on
   the class refuses the old keyword with a ``TypeError``; a class ``__getattr__`` raising
@@ -160,16 +162,24 @@ def install() -> None:
         sys.meta_path.append(MovedModuleFinder())
 
 
-def moved_names(module: str) -> Callable[[str], Any]:
+def moved_names(module: str, *, resolve: bool = False) -> Callable[[str], Any]:
     """A module ``__getattr__`` for ``module``: a name :data:`MOVED` lists raises :class:`MovedError`
-    naming its new place (so ``from module import name`` says where it went); others the usual
-    ``AttributeError``."""
+    naming its new place (so ``from module import name`` says where it went), or, with ``resolve``,
+    is imported from there with a ``DeprecationWarning`` naming it; other names get the usual
+    ``AttributeError``. (``resolve=False`` keeps the old module free of any import of the new one.)"""
 
     def __getattr__(name: str) -> Any:
         old = f"{module}.{name}"
-        if old in MOVED:
+        if old not in MOVED:
+            raise AttributeError(f"module {module!r} has no attribute {name!r}")
+        new = MOVED[old][0]
+        if not resolve or new.startswith("-"):
             raise MovedError(_text(old), name=module)
-        raise AttributeError(f"module {module!r} has no attribute {name!r}")
+        warnings.warn(f"{_text(old)}; import it from there", DeprecationWarning, stacklevel=_caller_level())
+        if _is_module(new):
+            return importlib.import_module(new)
+        owner, _, attr = new.rpartition(".")
+        return getattr(importlib.import_module(owner), attr)
 
     return __getattr__
 

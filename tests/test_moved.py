@@ -118,3 +118,19 @@ def test_the_api_reference_page_is_written_from_the_table(monkeypatch):
     monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "book"))
     import apidoc
     assert apidoc.moved_page().startswith("# What moved") and as_markdown_table() in apidoc.moved_page()
+
+
+def test_moved_names_can_resolve_with_a_warning(monkeypatch):
+    """moved_names(..., resolve=True): a module whose names moved out hands them over with a warning
+    pointing at the caller (what a package __init__ uses for names that left it)."""
+    import softkoop._moved as moved
+    monkeypatch.setitem(moved.MOVED, "softkoop.koopman.lifting.svd_reduce", ("softkoop.koopman.reduction.svd_reduce", "0.2"))
+    monkeypatch.setitem(moved.MOVED, "softkoop.koopman.lifting.reduction", ("softkoop.koopman.reduction", "0.2"))
+    getattr_ = moved.moved_names("softkoop.koopman.lifting", resolve=True)
+    with pytest.warns(DeprecationWarning, match="lifting.svd_reduce moved to softkoop.koopman.reduction.svd_reduce") as rec:
+        assert getattr_("svd_reduce") is sk.svd_reduce
+    assert rec[0].filename == __file__
+    with pytest.warns(DeprecationWarning, match="lifting.reduction moved to softkoop.koopman.reduction"):
+        assert getattr_("reduction") is sk.koopman.reduction
+    with pytest.raises(AttributeError, match="has no attribute 'nope'"):
+        getattr_("nope")
