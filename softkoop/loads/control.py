@@ -53,10 +53,10 @@ class KLMPC(ControllerWrapper):
         Load the inner controller's model is at.
     estimating : bool
         Step the observer (set False to freeze the estimate, as Ch. 5.3.6 does before drop-off).
-    n_rebuilds : int
-        Number of model updates since construction (``set_model`` calls after a load change;
-        the name is kept from when each update rebuilt the inner controller).
-    rebuild_time : float
+    n_updates : int
+        Number of model updates since construction (the inner controller's ``set_model`` after a load
+        change).
+    update_time : float
         Total wall time of those updates, s (matrices at the new load plus ``set_model``).
     """
 
@@ -93,7 +93,7 @@ class KLMPC(ControllerWrapper):
             embed=getattr(model, "embed", None), Ts=model.Ts_, output_selection=output_selection,
             u_bounds=u_bounds, constraints=constraints, solver_settings=solver_settings))
         self.w = np.array(self._w_init, dtype=float)
-        self.n_rebuilds, self.rebuild_time = 0, 0.0
+        self.n_updates, self.update_time = 0, 0.0
         self.reset()
 
     # -- the load -----------------------------------------------------------------------------
@@ -102,8 +102,8 @@ class KLMPC(ControllerWrapper):
         mats = self.model.matrices(w)
         self.inner.set_model(mats[0], mats[1], mats[2] if self._bilinear else None)
         self.w = np.array(w, dtype=float)
-        self.n_rebuilds += 1
-        self.rebuild_time += time.perf_counter() - t0
+        self.n_updates += 1
+        self.update_time += time.perf_counter() - t0
 
     def set_load(self, w: Any) -> None:
         """Use the load ``w (p,)`` from now on (the inner controller's model is updated in place)."""
