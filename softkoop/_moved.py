@@ -69,6 +69,13 @@ MOVED: dict[str, tuple[str, str]] = {
     "softkoop.koopman.lifting.ReducedLift": ("softkoop.koopman.reduction.ReducedLift", "0.2"),
     "softkoop.koopman.lifting.ProjectedLift": ("softkoop.koopman.reduction.ProjectedLift", "0.2"),
     "softkoop.koopman.lifting.pca_projection": ("softkoop.koopman.reduction.pca_projection", "0.2"),
+    # the adaptive controller is a controller wrapper (the recursive fit stays in softkoop.koopman.recursive)
+    "softkoop.koopman.adaptive": ("softkoop.mpc.adaptive", "0.2"),
+    "softkoop.koopman.AdaptiveKoopman": ("softkoop.mpc.AdaptiveKoopman", "0.2"),
+    "softkoop.koopman.UpdateDecision": ("softkoop.mpc.UpdateDecision", "0.2"),
+    # Playback answers with the controllers' own result type
+    "softkoop.hardware.playback.PlaybackResult": ("softkoop.mpc.MPCResult", "0.2"),
+    "softkoop.hardware.playback.PlaybackStatus": ("softkoop.mpc.SolveStatus", "0.2"),
 }
 
 

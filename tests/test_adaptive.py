@@ -148,12 +148,16 @@ def test_the_adaptive_controller_lives_in_mpc_and_the_old_path_warns():
     import softkoop.koopman as koopman
     from softkoop.mpc import ControllerWrapper
 
-    with pytest.warns(DeprecationWarning, match=r"softkoop.koopman.AdaptiveKoopman moved to softkoop.mpc.adaptive"):
+    with pytest.warns(DeprecationWarning, match=r"softkoop.koopman.AdaptiveKoopman moved to softkoop.mpc.AdaptiveKoopman"):
         assert koopman.AdaptiveKoopman is AdaptiveKoopman
     sys.modules.pop("softkoop.koopman.adaptive", None)
     with pytest.warns(DeprecationWarning, match=r"softkoop.koopman.adaptive moved to softkoop.mpc.adaptive"):
         old = importlib.import_module("softkoop.koopman.adaptive")
     assert old.UpdateDecision is UpdateDecision
+    from softkoop._moved import MovedError
+
+    with pytest.raises(MovedError, match="softkoop.hardware.playback.PlaybackResult moved to softkoop.mpc.MPCResult"):
+        from softkoop.hardware.playback import PlaybackResult  # noqa: F401
     plant, model, ctrl, adaptive = _setup()
     assert isinstance(adaptive, ControllerWrapper)
     assert adaptive.Ts == ctrl.Ts == pytest.approx(0.1) and adaptive.n_ref == ctrl.n_ref == 2

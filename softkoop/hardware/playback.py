@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._moved import moved_names
 from .._validation import as_matrix, check_int
 from ..data.tracking import window
 from ..mpc.protocol import ControllerBase
 from ..mpc.result import MPCResult, SolveStatus
 
 __all__ = ["Playback"]
+__getattr__ = moved_names(__name__)                 # PlaybackResult, PlaybackStatus: softkoop._moved.MOVED
 
 _NO_PREDICTION = np.zeros((0, 0))
 _NO_PREDICTION.flags.writeable = False

@@ -14,6 +14,7 @@
 - :class:`NonlinearKoopman`: ``y+ = T(y, u)`` (Algorithm 3)
 - :class:`ContinuousKoopman`: ``ydot = F(y, u)`` (Algorithm 4)
 """
+from .._moved import moved_names
 from . import lifting, reduction, regression, solvers
 from .._model import DynamicalModel, ExtrapolationError, ModelFileError
 from .base import KoopmanModel, LiftedOverflowError, load_model
@@ -30,19 +31,4 @@ __all__ = ["lifting", "reduction", "regression", "solvers", "distributed", "recu
            "DynamicalModel", "ModelFileError", "ExtrapolationError", "LiftedOverflowError", "Monomials", "svd_reduce", "GramAccumulator", "KoopmanModel", "LinearKoopman", "BilinearKoopman", "NonlinearKoopman", "ContinuousKoopman",
            "LogarithmError", "generator", "load_model", "RecursiveEDMD", "OutlierGate"]
 
-# Names that moved out of softkoop.koopman: still reachable one release, with a DeprecationWarning.
-_MOVED = {"AdaptiveKoopman": "softkoop.mpc.adaptive", "UpdateDecision": "softkoop.mpc.adaptive",
-          "adaptive": "softkoop.mpc.adaptive"}
-
-
-def __getattr__(name: str):
-    if name in _MOVED:
-        import importlib
-        import warnings
-
-        new = _MOVED[name]
-        warnings.warn(f"softkoop.koopman.{name} moved to {new}{'' if new.endswith(name) else '.' + name}",
-                      DeprecationWarning, stacklevel=2)
-        module = importlib.import_module(new)
-        return module if new.endswith(name) else getattr(module, name)
-    raise AttributeError(f"module 'softkoop.koopman' has no attribute {name!r}")
+__getattr__ = moved_names(__name__, resolve=True)   # AdaptiveKoopman, UpdateDecision: softkoop._moved.MOVED
