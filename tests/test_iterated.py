@@ -278,3 +278,13 @@ def test_nlp_gaps_are_exported_and_measured_through_wrappers():
     per_model = mpc.nlp_cost_gaps(rec, None, [0, 3])
     own = mpc.nlp_cost_gaps(rec, mpc.bilinear_nlp(rec.inner, rec.records[3][4]), [3])
     np.testing.assert_allclose(per_model, [mpc.nlp_cost_gaps(rec, nlp, [0])[0], own[0]], rtol=1e-6, atol=1e-9)
+
+
+def test_gaps_are_summarized_as_a_distribution():
+    from softkoop.mpc import summarize_gaps
+
+    s = summarize_gaps([0.0, 0.002, 0.5, -1e-9, 0.009])
+    assert s.n == 5 and s.share_within == pytest.approx(0.8) and s.percentiles[100] == 0.5
+    assert s.percentiles[50] == pytest.approx(0.002)
+    with pytest.raises(ValueError, match="gaps: expected at least one finite gap, received 2 values \\(1 not finite\\)"):
+        summarize_gaps([0.1, np.nan])

@@ -31,11 +31,12 @@ from .iterated import IteratedKBMPC
 from .kmpc import KMPC
 from .knmpc import KNMPC, discretize
 from .ll import KNMPCLL
-from .nlp_gap import PlanRecorder, bilinear_cost, bilinear_nlp, nlp_cost_gaps, run_with_nlp_gaps
+from .nlp_gap import GapSummary, PlanRecorder, bilinear_cost, bilinear_nlp, nlp_cost_gaps, run_with_nlp_gaps, summarize_gaps
 from .lmpc import WindowStateEstimator, subspace_mpc
 from .protocol import Controller, check_controller
 from .result import MPCFallbackWarning, MPCResult, OpenLoopPlan, SolveStatus, UnstableModelWarning
 
 __all__ = ["closed_loop", "lmpc", "nlp_gap", "rti", "ClosedLoopResult", "run_closed_loop", "tracking_error",
            "WindowStateEstimator", "subspace_mpc", "Controller", "check_controller", "MPCWeights", "MPCResult", "SolveStatus", "MPCFallbackWarning", "UnstableModelWarning", "OpenLoopPlan", "KMPC", "KBMPC", "IteratedKBMPC", "KNMPC", "KNMPCLL", "discretize",
-           "bilinear_cost", "bilinear_nlp", "PlanRecorder", "nlp_cost_gaps", "run_with_nlp_gaps"]
+           "bilinear_cost", "bilinear_nlp", "PlanRecorder", "nlp_cost_gaps", "run_with_nlp_gaps",
+           "GapSummary", "summarize_gaps"]

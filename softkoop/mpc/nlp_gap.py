@@ -12,6 +12,7 @@ gaps; :func:`run_with_nlp_gaps` does both for a set of controllers in closed loo
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -20,7 +21,8 @@ from .cost import reference_window
 from .kbmpc import KBMPC
 from .result import MPCResult
 
-__all__ = ["bilinear_cost", "bilinear_nlp", "bilinear_inside", "PlanRecorder", "nlp_cost_gaps", "run_with_nlp_gaps"]
+__all__ = ["bilinear_cost", "bilinear_nlp", "bilinear_inside", "PlanRecorder", "nlp_cost_gaps", "run_with_nlp_gaps",
+           "GapSummary", "summarize_gaps"]
 
 _MAX_DEPTH = 8            # wrappers followed to the bilinear controller
 
@@ -177,3 +179,35 @@ def run_with_nlp_gaps(plant: Any, controllers: dict, reference: Any, nlp: Any, s
         runs[name] = run_closed_loop(plant, loop, reference, progress=False, **run_kw)
         gaps[name] = nlp_cost_gaps(loop, nlp, steps) if bilinear else None
     return runs, gaps
+
+
+@dataclass(frozen=True)
+class GapSummary:
+    """The distribution of relative cost gaps over sampled steps (:func:`summarize_gaps`).
+
+    Parameters
+    ----------
+    n : int
+        Sampled steps.
+    within : float
+        The tolerance of ``share_within`` (relative, 0.01 = 1 %).
+    share_within : float
+        Fraction of the steps whose gap is at most ``within``.
+    percentiles : dict of int to float
+        Relative gaps at the 5th, 25th, 50th, 75th and 95th percentile and the largest (100).
+    """
+
+    n: int
+    within: float
+    share_within: float
+    percentiles: dict
+
+
+def summarize_gaps(gaps: Any, within: float = 0.01) -> GapSummary:
+    """Summarize relative gaps ``(k,)`` (:func:`nlp_cost_gaps`): the share within ``within`` and percentiles."""
+    g = np.asarray(gaps, dtype=float).ravel()
+    if g.size == 0 or not np.all(np.isfinite(g)):
+        raise ValueError(f"gaps: expected at least one finite gap, received {g.size} values "
+                         f"({int(np.sum(~np.isfinite(g)))} not finite)")
+    return GapSummary(int(g.size), float(within), float(np.mean(g <= within)),
+                      {q: float(np.percentile(g, q)) for q in (5, 25, 50, 75, 95, 100)})
