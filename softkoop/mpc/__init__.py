@@ -38,7 +38,7 @@ from .iterated import IteratedKBMPC
 from .kmpc import KMPC
 from .knmpc import KNMPC, discretize
 from .ll import KNMPCLL
-from .nlp_gap import PlanRecorder, bilinear_cost, bilinear_nlp, nlp_cost_gaps, run_with_nlp_gaps
+from .nlp_gap import GapSummary, PlanRecorder, bilinear_cost, bilinear_nlp, nlp_cost_gaps, run_with_nlp_gaps, summarize_gaps
 from .lmpc import WindowStateEstimator, subspace_mpc
 from .protocol import Controller, ControllerBase, ControllerWrapper, check_controller
 from .result import MPCFallbackWarning, MPCResult, OpenLoopPlan, SolveStatus, UnstableModelWarning
@@ -46,4 +46,5 @@ from .result import MPCFallbackWarning, MPCResult, OpenLoopPlan, SolveStatus, Un
 __all__ = ["adaptive", "closed_loop", "lmpc", "nlp_gap", "rti", "ClosedLoopResult", "run_closed_loop", "tracking_error",
            "WindowStateEstimator", "subspace_mpc", "Controller", "ControllerBase", "ControllerWrapper",
            "check_controller", "StateHistory", "AdaptiveKoopman", "UpdateDecision", "MPCWeights", "MPCResult", "SolveStatus", "MPCFallbackWarning", "UnstableModelWarning", "OpenLoopPlan", "KMPC", "KBMPC", "IteratedKBMPC", "KNMPC", "KNMPCLL", "discretize",
-           "bilinear_cost", "bilinear_nlp", "PlanRecorder", "nlp_cost_gaps", "run_with_nlp_gaps"]
+           "bilinear_cost", "bilinear_nlp", "PlanRecorder", "nlp_cost_gaps", "run_with_nlp_gaps",
+           "GapSummary", "summarize_gaps"]
