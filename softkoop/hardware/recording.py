@@ -25,11 +25,11 @@ import os
 import sqlite3
 import stat
 import time
-from importlib import metadata as _md
 from pathlib import Path
 
 import numpy as np
 
+from .. import __version__
 from .._io import atomic_path, write_text
 from .._validation import check_int
 from ..data.trajectory import Trajectory
@@ -97,13 +97,6 @@ def _check_db_path(path) -> Path:
     return p
 
 
-def _version() -> str:
-    try:
-        return _md.version("softkoop")
-    except _md.PackageNotFoundError:
-        return "unknown"
-
-
 class Recorder:
     """Append one row per tick to an SQLite file.
 
@@ -169,7 +162,7 @@ class Recorder:
         self._db.execute(f"PRAGMA synchronous={synchronous}")
         self._db.execute("CREATE TABLE ticks (" + ", ".join(f"{c} {t}" for c, t in zip(self.columns, types)) + ")")
         self._insert = f"INSERT INTO ticks VALUES ({', '.join('?' * len(self.columns))})"
-        side = {"format": "softkoop.hardware.recording/1", "softkoop_version": _version(),
+        side = {"format": "softkoop.hardware.recording/1", "softkoop_version": __version__,
                 "created_wall": time.time(), "n_inputs": self.n_inputs, "n_outputs": self.n_outputs,
                 "columns": self.columns, "metadata": metadata or {}}
         write_text(sidecar_path(self.path), json.dumps(side, indent=1, default=str))

@@ -4,7 +4,9 @@
 - :mod:`.reduction`: SVD basis reduction (3.56-3.58) and the PCA projection of the state (``reduce=``)
 - :mod:`.regression`: chunked Gram accumulation, least squares, LASSO (3.48), duplicate columns
 - :mod:`.solvers`: the dense solves behind it (pivoted Cholesky, minimum norm, LASSO by LARS + duality gap)
-- :mod:`.recursive`, :mod:`.adaptive`: recursive EDMD with forgetting, online adaptation (Sec. 6.2.2)
+- :mod:`.recursive`: recursive EDMD with forgetting (Sec. 6.2.2; the adaptive controller around it is
+  :class:`softkoop.mpc.AdaptiveKoopman`)
+- :mod:`.outliers`: the outlier gate of online updates (a robust scale of recent residuals)
 - :mod:`.distributed`: the same fits on a ``dask.distributed`` cluster, and parameter sweeps
 
 - :class:`LinearKoopman`: ``z+ = A z + B u``, ``y = C z`` (Algorithm 1)
@@ -12,18 +14,21 @@
 - :class:`NonlinearKoopman`: ``y+ = T(y, u)`` (Algorithm 3)
 - :class:`ContinuousKoopman`: ``ydot = F(y, u)`` (Algorithm 4)
 """
+from .._moved import moved_names
 from . import lifting, reduction, regression, solvers
 from .._model import DynamicalModel, ExtrapolationError, ModelFileError
 from .base import KoopmanModel, LiftedOverflowError, load_model
 from .lifted import BilinearKoopman, LinearKoopman
-from .lifting import Lift, LiftSizeError, Monomials, svd_reduce
-from .reduction import ProjectedLift, pca_projection
+from .lifting import Lift, LiftSizeError, Monomials
+from .reduction import ProjectedLift, pca_projection, svd_reduce
 from .nonlinear import ContinuousKoopman, LogarithmError, NonlinearKoopman, generator
 from .regression import GramAccumulator
-from . import adaptive, distributed, recursive
+from . import distributed, outliers, recursive
+from .outliers import OutlierGate
 from .recursive import RecursiveEDMD
-from .adaptive import AdaptiveKoopman, UpdateDecision
 
-__all__ = ["lifting", "reduction", "regression", "solvers", "distributed", "recursive", "adaptive", "Lift", "LiftSizeError", "ProjectedLift", "pca_projection",
+__all__ = ["lifting", "reduction", "regression", "solvers", "distributed", "recursive", "outliers", "Lift", "LiftSizeError", "ProjectedLift", "pca_projection",
            "DynamicalModel", "ModelFileError", "ExtrapolationError", "LiftedOverflowError", "Monomials", "svd_reduce", "GramAccumulator", "KoopmanModel", "LinearKoopman", "BilinearKoopman", "NonlinearKoopman", "ContinuousKoopman",
-           "LogarithmError", "generator", "load_model", "RecursiveEDMD", "AdaptiveKoopman", "UpdateDecision"]
+           "LogarithmError", "generator", "load_model", "RecursiveEDMD", "OutlierGate"]
+
+__getattr__ = moved_names(__name__, resolve=True)   # AdaptiveKoopman, UpdateDecision: softkoop._moved.MOVED

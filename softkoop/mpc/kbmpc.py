@@ -7,7 +7,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .._validation import as_array, as_matrix
+from .._validation import as_array
+from .condensed import check_conditioning, check_gains
 from .cost import MPCWeights
 from ._models import check_model
 from .kmpc import KMPC
@@ -29,9 +30,11 @@ class KBMPC(KMPC):
     ``A`` exceeds 1 (+1e-6, for the constant basis function's eigenvalue 1) an
     :class:`~softkoop.mpc.UnstableModelWarning` is issued. On such a model K-BMPC's predictions
     over the horizon diverge although the model is accurate one step ahead (re-lifted each step);
-    a plant was tracked 8x worse by K-BMPC (4.2 cm) than by K-MPC (0.56 cm) that way. Compare the
-    models' multi-step prediction errors, or use :class:`~softkoop.mpc.KNMPC`. :meth:`set_model`
-    does not repeat the check (it would cost an eigen-decomposition per load change).
+    a plant was tracked 8x worse by K-BMPC (4.2 cm) than by K-MPC (0.56 cm) that way. Re-lift the
+    predictions (:class:`~softkoop.mpc.IteratedKBMPC` with ``relift=True``, its default on such a
+    model), or use :class:`~softkoop.mpc.KNMPC`. :meth:`set_model`
+    does not repeat the check (it would cost an eigen-decomposition per load change); it checks
+    the new QP as :meth:`KMPC.set_model` does, with the Hessian at the latest lifted state.
 
     Parameters
     ----------
@@ -75,13 +78,16 @@ class KBMPC(KMPC):
 
     def _setup(self, A, B, C, horizon, weights, **kw) -> None:
         super()._setup(A, B, C, horizon, weights, **kw)
-        radius = float(np.max(np.abs(np.linalg.eigvals(self.A))))
-        self.spectral_radius_ = radius
-        if radius > 1.0 + 1e-6:
-            warnings.warn(f"{type(self).__name__}: the bilinear model's lifted rollout is unstable (spectral radius "
-                          f"of A = {radius:.4g} > 1); its predictions over the horizon diverge and K-BMPC may track "
-                          f"much worse than K-MPC; compare multi-step prediction errors or use KNMPC",
-                          UnstableModelWarning, stacklevel=4)
+        self.spectral_radius_ = float(np.max(np.abs(np.linalg.eigvals(self.A))))
+        if self.spectral_radius_ > 1.0 + 1e-6:
+            self._on_unstable()
+
+    def _on_unstable(self) -> None:
+        """Called at construction when the spectral radius of ``A`` is above 1: warns."""
+        warnings.warn(f"{type(self).__name__}: the bilinear model's lifted rollout is unstable (spectral radius of "
+                      f"A = {self.spectral_radius_:.4g} > 1); its predictions over the horizon diverge and K-BMPC may "
+                      f"track much worse than K-MPC; re-lift the predictions: IteratedKBMPC(model, relift=True) "
+                      f"(max_iter=1 for one QP per step), or use KNMPC", UnstableModelWarning, stacklevel=5)
 
     @staticmethod
     def _check_H(H: Any, A: Any, B: Any) -> np.ndarray:
@@ -94,11 +100,15 @@ class KBMPC(KMPC):
         the DAQP workspace; see :meth:`softkoop.mpc.KMPC.set_model`."""
         if H is None:
             raise ValueError("H: expected the bilinear matrices of shape (m, N, N), received None")
-        N, m = self.state_dim, self.n_inputs
-        Hb = self._check_H(H, A, self.B)           # the shapes (m, N, N) of the current model
-        A, B = as_matrix("A", A, N, N), as_matrix("B", B, m, N)
-        self._Hbil = Hb
-        self._set_AB(A, B)
+        self._set_AB(A, B, _Hbil=self._check_H(H, A, self.B))   # the shapes (m, N, N) of the current model
+
+    def _check_qp(self) -> None:
+        # the Hessian depends on the lifted state: checked at the latest one (z = 0 before a step)
+        check_gains(self.max_prediction_gain, markov=self._SB, bilinear_markov=self._SH)
+        z = getattr(self, "_z_last", None)
+        z = np.zeros(self.state_dim) if z is None else z
+        _, H, _ = self._qp_data(np.concatenate([z, np.zeros(self.horizon * self.n_ref)]))
+        check_conditioning(H, self.max_condition)
 
     def input_matrix(self, z0: np.ndarray) -> np.ndarray:
         """``B + [H_1 z0 ... H_m z0]`` (4.9), shape (N, m)."""
@@ -122,7 +132,7 @@ class KBMPC(KMPC):
 
     def _qp_data(self, zr: np.ndarray):
         N = self.state_dim
-        z0 = zr[:N]
+        z0 = self._z_last = zr[:N]
         if self.constraints is None:
             mk = self._markov
             np.add(self._SB, (self._SH @ z0).reshape(self._SB.shape), out=mk[self.n_ref:])
