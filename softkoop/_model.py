@@ -26,6 +26,8 @@ Provided by the subclass
         model's ``n_delays`` equals the header's.
 
 Given by the base
+    :meth:`history_needed` (how many past samples the model needs: ``n_delays`` unless a subclass
+    needs more, e.g. a state-space model estimating its initial state),
     :meth:`predict_trajectory` (the only implementation in the package), :meth:`divergence_step`,
     :meth:`save` and :func:`load_model` (``.npz`` + JSON; never pickle), input-range checks. Saving is
     atomic (:mod:`softkoop._io`); the header names the class's module and the arrays' SHA-256; loading
@@ -39,16 +41,16 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from ._io import atomic_write
-from ._modelfile import (FILE_FORMAT, FILE_VERSION, MAX_MODEL_BYTES, MODEL_MODULES, ModelArchive, ModelFileError,
-                         arrays_digest, read_header, resolve_class)
+from ._modelfile import (FILE_FORMAT, FILE_VERSION, MAX_MODEL_BYTES, MAX_RANGE, MODEL_MODULES, ModelArchive,
+                         ModelFileError, _meta_number, _notes, _training_range, arrays_digest, file_array,
+                         read_header, resolve_class)
 from ._validation import as_matrix, check_int
 
 __all__ = ["DynamicalModel", "FileHeader", "ModelFileError", "ExtrapolationError", "load_model",
@@ -56,8 +58,6 @@ __all__ = ["DynamicalModel", "FileHeader", "ModelFileError", "ExtrapolationError
 
 log = logging.getLogger(__name__)
 
-#: Largest magnitude of a saved training range (SI units); beyond it the extrapolation guard means nothing.
-MAX_RANGE = 1e12
 
 
 class ExtrapolationError(ValueError):
@@ -116,6 +116,31 @@ class DynamicalModel:
 
     n_delays: int = 0
     divergence_factor: float | None = 10.0
+
+    def __repr__(self) -> str:
+        name = type(self).__name__
+        if not hasattr(self, "Ts_"):
+            return f"{name}(unfitted)"
+        lift = getattr(self, "lift_", None)
+        extra = "" if lift is None else f", lift={lift!r}, n_features={lift.n_features}"
+        return (f"{name}(n_outputs={self.n_outputs_}, n_inputs={self.n_inputs_}, n_delays={int(self.n_delays)}, "
+                f"Ts={self.Ts_:.6g} s{extra})")
+
+    def history_needed(self, n_outputs: int | None = None) -> int:
+        """Past samples ``(y, u)`` before the current output that the model needs to predict from it.
+
+        The delay embedding's ``n_delays`` here (pykoopman's ``n_consumed_samples``, pykoop's
+        ``n_samples_in() - 1``); a subclass that needs more overrides it (the state-space baselines:
+        the samples that make the initial state observable). ``n_outputs`` is used by such a
+        subclass when it is not fitted yet; the base ignores it.
+
+        Returns
+        -------
+        int
+            ``>= 0``; a controller's :class:`softkoop.mpc.StateHistory` or a rollout's ``history``
+            keeps that many samples.
+        """
+        return check_int("n_delays", int(self.n_delays), 0)
 
     # -- fitted state ---------------------------------------------------------------------------
     def _check_fitted(self) -> None:
@@ -253,7 +278,7 @@ class DynamicalModel:
         meta = {"format": FILE_FORMAT, "version": FILE_VERSION, "module": cls.__module__, "class": cls.__name__,
                 "Ts_": float(self.Ts_), "n_delays": int(self.n_delays), "n_outputs_": int(self.n_outputs_),
                 "n_inputs_": int(self.n_inputs_), "config": config, "fitted": fitted,
-                "arrays_sha256": arrays_digest(arrays)}
+                "notes": _notes(getattr(self, "notes_", None) or {}, ValueError), "arrays_sha256": arrays_digest(arrays)}
         path = Path(path)
         path = path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
         with atomic_write(path) as fh:        # a kill or a full disk never costs the previous file
@@ -262,61 +287,6 @@ class DynamicalModel:
 
 
 # -- loading --------------------------------------------------------------------------------------
-def file_array(arrays: Mapping, key: str, shape: Sequence[int | None], *, dtype: str = "float",
-               optional: bool = False) -> np.ndarray | None:
-    """``arrays[key]`` checked for a model file: real float (or bool) dtype, the given shape
-    (``None`` entries free), finite. Raises :class:`ModelFileError` naming the key otherwise. With a
-    :class:`~softkoop._modelfile.ModelArchive` the dtype and shape are checked on the member's header,
-    before the array is read."""
-    if key not in arrays:
-        if optional:
-            return None
-        raise ModelFileError(f"{key}: expected this array in the model file, received a file without it")
-    declared = arrays.declared(key) if isinstance(arrays, ModelArchive) else None
-    got_dtype, got_shape = declared or (np.asarray(arrays[key]).dtype, np.shape(arrays[key]))
-    kind = "b" if dtype == "bool" else "fiu"
-    if got_dtype.kind not in kind:
-        raise ModelFileError(f"{key}: expected a {dtype} array, received dtype {got_dtype}")
-    shape = tuple(shape)
-    if len(got_shape) != len(shape) or any(s is not None and s != t for s, t in zip(shape, got_shape)):
-        want = "(" + ", ".join("?" if s is None else str(s) for s in shape) + ")"
-        raise ModelFileError(f"{key}: expected shape {want}, received {tuple(got_shape)}")
-    a = np.ascontiguousarray(arrays[key])
-    if dtype != "bool":
-        a = a.astype(float)
-        if not np.all(np.isfinite(a)):
-            raise ModelFileError(f"{key}: expected finite values, received "
-                                 f"{int(a.size - np.count_nonzero(np.isfinite(a)))} NaN or infinite entries")
-    return a
-
-
-def _meta_number(meta: dict, key: str, kind: type, minimum: float, strict: bool) -> Any:
-    v = meta.get(key)
-    ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-    if kind is int:
-        ok = ok and float(v).is_integer()
-    if not ok or (v <= minimum if strict else v < minimum):
-        rel = ">" if strict else ">="
-        raise ModelFileError(f"{key}: expected a finite {kind.__name__} {rel} {minimum}, received {v!r}")
-    return kind(v)
-
-
-def _training_range(arrays: Mapping, key: str, width: int) -> np.ndarray | None:
-    """A saved ``(2, width)`` min/max table: finite, at most :data:`MAX_RANGE` in magnitude, min <= max."""
-    rng = file_array(arrays, key, (2, width), optional=True)
-    if rng is None:
-        return None
-    if np.abs(rng).max(initial=0.0) > MAX_RANGE:
-        raise ModelFileError(f"{key}: expected finite values of magnitude at most {MAX_RANGE:g}, received "
-                             f"{np.abs(rng).max():.4g} (an edited range switches the extrapolation guard off)")
-    bad = np.flatnonzero(rng[0] > rng[1])
-    if bad.size:
-        j = int(bad[0])
-        raise ModelFileError(f"{key}: expected min <= max in every column, received min {rng[0, j]:g} > "
-                             f"max {rng[1, j]:g} in column {j}")
-    return rng
-
-
 def load_model(path: str | Path, *, max_bytes: int = MAX_MODEL_BYTES) -> DynamicalModel:
     """Load a model written by :meth:`DynamicalModel.save`, validating everything first.
 
@@ -376,4 +346,5 @@ def _load(archive: ModelArchive, max_bytes: int) -> DynamicalModel:
     model.Ts_, model.n_outputs_, model.n_inputs_ = Ts, n, m
     model.y_range_ = _training_range(archive, "y_range_", n)
     model.u_range_ = _training_range(archive, "u_range_", m)
+    model.notes_ = _notes(meta.get("notes", {}), ModelFileError)
     return model

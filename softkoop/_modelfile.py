@@ -21,16 +21,17 @@ import hashlib
 import importlib
 import io
 import json
+import math
 import os
 import re
 import stat
 import zipfile
-from typing import Any, Iterator, Mapping
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
 __all__ = ["ModelFileError", "ModelArchive", "arrays_digest", "resolve_class", "MODEL_MODULES", "MAX_MODEL_BYTES",
-           "MAX_MEMBERS", "read_header", "FILE_FORMAT", "FILE_VERSION"]
+           "MAX_MEMBERS", "MAX_RANGE", "read_header", "file_array", "FILE_FORMAT", "FILE_VERSION"]
 
 FILE_FORMAT = "softkoop-model"
 #: 3: the header names the class's module and holds the arrays' SHA-256; version 2 files still load.
@@ -40,6 +41,8 @@ _READABLE_VERSIONS = (2, 3)
 MODEL_MODULES = ("softkoop.koopman.lifted", "softkoop.koopman.nonlinear", "softkoop.loads.models")
 #: Default limit of the arrays in one model file (the thesis's largest basis, 1,008 functions, needs 8 MB).
 MAX_MODEL_BYTES = 1 << 30
+#: Largest magnitude of a saved training range (SI units); beyond it the extrapolation guard means nothing.
+MAX_RANGE = 1e12
 #: Most members a model file may have (the largest class has 7).
 MAX_MEMBERS = 64
 _MAX_META_BYTES = 16 << 20
@@ -241,3 +244,71 @@ def resolve_class(module: Any, name: Any, base: type) -> type:
             return cls
     where = module or ", ".join(MODEL_MODULES)
     raise ModelFileError(f"class: expected a saved softkoop model class, received {name!r} (not a model class of {where})")
+
+
+# -- checks of the header's values and of single arrays (used by load_model and _from_file) -----------
+def file_array(arrays: Mapping, key: str, shape: Sequence[int | None], *, dtype: str = "float",
+               optional: bool = False) -> np.ndarray | None:
+    """``arrays[key]`` checked for a model file: real float (or bool) dtype, the given shape
+    (``None`` entries free), finite. Raises :class:`ModelFileError` naming the key otherwise. With a
+    :class:`~softkoop._modelfile.ModelArchive` the dtype and shape are checked on the member's header,
+    before the array is read."""
+    if key not in arrays:
+        if optional:
+            return None
+        raise ModelFileError(f"{key}: expected this array in the model file, received a file without it")
+    declared = arrays.declared(key) if isinstance(arrays, ModelArchive) else None
+    got_dtype, got_shape = declared or (np.asarray(arrays[key]).dtype, np.shape(arrays[key]))
+    kind = "b" if dtype == "bool" else "fiu"
+    if got_dtype.kind not in kind:
+        raise ModelFileError(f"{key}: expected a {dtype} array, received dtype {got_dtype}")
+    shape = tuple(shape)
+    if len(got_shape) != len(shape) or any(s is not None and s != t for s, t in zip(shape, got_shape)):
+        want = "(" + ", ".join("?" if s is None else str(s) for s in shape) + ")"
+        raise ModelFileError(f"{key}: expected shape {want}, received {tuple(got_shape)}")
+    a = np.ascontiguousarray(arrays[key])
+    if dtype != "bool":
+        a = a.astype(float)
+        if not np.all(np.isfinite(a)):
+            raise ModelFileError(f"{key}: expected finite values, received "
+                                 f"{int(a.size - np.count_nonzero(np.isfinite(a)))} NaN or infinite entries")
+    return a
+
+
+def _notes(notes, error) -> dict:
+    """``notes_``: at most 16 text keys with text, finite-number or bool values (what ``softkoop fit``
+    stores: realization, validation error, training-data hash; ``softkoop info`` prints them)."""
+    ok = isinstance(notes, dict) and len(notes) <= 16 and all(
+        isinstance(k, str) and len(k) <= 64 and (isinstance(v, (str, bool)) and len(str(v)) <= 256 or
+                                                 isinstance(v, (int, float)) and math.isfinite(v))
+        for k, v in notes.items())
+    if not ok:
+        raise error(f"notes: expected at most 16 short text keys with text or finite-number values, received {notes!r}"[:300])
+    return dict(notes)
+
+
+def _meta_number(meta: dict, key: str, kind: type, minimum: float, strict: bool) -> Any:
+    v = meta.get(key)
+    ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+    if kind is int:
+        ok = ok and float(v).is_integer()
+    if not ok or (v <= minimum if strict else v < minimum):
+        rel = ">" if strict else ">="
+        raise ModelFileError(f"{key}: expected a finite {kind.__name__} {rel} {minimum}, received {v!r}")
+    return kind(v)
+
+
+def _training_range(arrays: Mapping, key: str, width: int) -> np.ndarray | None:
+    """A saved ``(2, width)`` min/max table: finite, at most :data:`MAX_RANGE` in magnitude, min <= max."""
+    rng = file_array(arrays, key, (2, width), optional=True)
+    if rng is None:
+        return None
+    if np.abs(rng).max(initial=0.0) > MAX_RANGE:
+        raise ModelFileError(f"{key}: expected finite values of magnitude at most {MAX_RANGE:g}, received "
+                             f"{np.abs(rng).max():.4g} (an edited range switches the extrapolation guard off)")
+    bad = np.flatnonzero(rng[0] > rng[1])
+    if bad.size:
+        j = int(bad[0])
+        raise ModelFileError(f"{key}: expected min <= max in every column, received min {rng[0, j]:g} > "
+                             f"max {rng[1, j]:g} in column {j}")
+    return rng

@@ -14,7 +14,8 @@ import softkoop as sk
 from softkoop._model import DynamicalModel
 from softkoop._modelfile import MODEL_MODULES
 from softkoop.data.trajectory import Trajectory
-from softkoop.koopman.lifting import Monomials, svd_reduce
+from softkoop.koopman.lifting import Monomials
+from softkoop.koopman.reduction import svd_reduce
 from softkoop.loads import LoadedBilinearKoopman, LoadedLinearKoopman, LoadedNonlinearKoopman
 from softkoop.loads.lifting import LoadLift
 

@@ -8,10 +8,9 @@ import warnings
 
 import numpy as np
 
-from .._validation import as_vector
-
-from .._validation import check_int
+from .._validation import as_vector, check_int, check_positive
 from ._history import StateHistory
+from .protocol import ControllerBase
 from .cost import MPCWeights, check_u_bounds
 from .result import LazyMPCResult, MPCFallbackWarning, MPCResult, SolveStatus
 
@@ -20,7 +19,7 @@ __all__ = ["RecedingHorizon"]
 log = logging.getLogger("softkoop.mpc")
 
 
-class RecedingHorizon:
+class RecedingHorizon(ControllerBase):
     """Base class; subclasses call :meth:`_init_common` and implement ``step``."""
 
     horizon: int
@@ -39,7 +38,7 @@ class RecedingHorizon:
         self.weights = weights
         self.n_outputs, self.n_inputs = n_outputs, m
         self.n_delays = check_int("n_delays", n_delays, 0)
-        self.Ts = None if Ts is None else float(Ts)
+        self.Ts = None if Ts is None else check_positive("Ts", Ts)
         self.u_bounds = check_u_bounds(u_bounds, m)
         self._history = StateHistory(n_outputs, m, self.n_delays, embed)
         self.reset()
@@ -107,12 +106,12 @@ class RecedingHorizon:
         self._history.replace_last_input(u)
 
     def _finish(self, u_plan: np.ndarray, y_pred: np.ndarray, cost: float, status: SolveStatus,
-                t0: float, message: str = "") -> MPCResult:
+                t0: float, message: str = "", iterations: int | None = None) -> MPCResult:
         u = u_plan[0].copy()
         self._u_prev = u
         self._u_plan = u_plan
         self._history.record_input(u)
-        res = MPCResult(u, u_plan, y_pred, cost, status, time.perf_counter() - t0, message)
+        res = MPCResult(u, u_plan, y_pred, cost, status, time.perf_counter() - t0, message, iterations)
         self.last_result = res
         return res
 

@@ -1,9 +1,10 @@
 """Adaptive Koopman control: a receding-horizon controller whose model is re-fitted online (Sec. 6.2.2).
 
 :class:`AdaptiveKoopman` wraps a K-MPC / K-BMPC (anything with ``set_model(A, B, H=None)``) and a
-:class:`~softkoop.koopman.recursive.RecursiveEDMD`. It meets the :class:`softkoop.mpc.Controller`
-contract, so :func:`softkoop.mpc.run_closed_loop` and :class:`softkoop.hardware.ControlLoop` drive it
-unchanged. At each step it forms the snapshot pair ending at the new output (with the input the
+:class:`~softkoop.koopman.recursive.RecursiveEDMD` (the recursive fit, which stays in ``koopman``). It is a
+:class:`~softkoop.mpc.ControllerWrapper` (every member it does not set is the wrapped controller's) and
+keeps the snapshot state with the controllers' own :class:`~softkoop.mpc.StateHistory`, so
+:func:`softkoop.mpc.run_closed_loop` and :class:`softkoop.hardware.ControlLoop` drive it unchanged. At each step it forms the snapshot pair ending at the new output (with the input the
 plant actually received, reported through ``observe_applied``) and, every ``update_every`` pairs,
 offers the block of new pairs to the recursive fit behind two guards:
 
@@ -35,8 +36,10 @@ from typing import Any
 import numpy as np
 
 from .._validation import as_vector, check_int
-from ..data.snapshots import delay_states
-from .recursive import RecursiveEDMD
+from ..koopman.recursive import RecursiveEDMD
+from ._history import StateHistory
+from .protocol import ControllerWrapper
+from .result import MPCResult
 
 __all__ = ["AdaptiveKoopman", "UpdateDecision"]
 
@@ -47,17 +50,17 @@ class UpdateDecision(enum.Enum):
     """What happened to a block of new snapshot pairs."""
 
     ACCEPTED = "accepted"            #: re-solved model swapped into the controller
-    REJECTED = "rejected"            #: re-solved model predicted the recent window worse; model held
+    REJECTED = "rejected"            #: re-solved model predicted the recent window worse, or the fit or the controller refused it; model held
     NOT_EXCITED = "not_excited"      #: recent Gram ill-conditioned (or fewer than pe_window pairs yet); data discarded, model held
 
 
-class AdaptiveKoopman:
+class AdaptiveKoopman(ControllerWrapper):
     """A controller wrapper that adapts its Koopman model online.
 
     Parameters
     ----------
     controller : KMPC or KBMPC
-        Built on ``recursive.model``; must offer ``set_model(A, B, H=None)``.
+        Built on ``recursive.model``; must offer ``set_model(A, B, H=None)``. Kept as ``inner``.
     recursive : RecursiveEDMD
         Holds the accumulated data (e.g. after ``partial_fit(training_data)``) and the forgetting.
     update_every : int, default 20
@@ -95,7 +98,7 @@ class AdaptiveKoopman:
         if recursive.acc_.count == 0:
             raise ValueError("recursive: expected accumulated data (call partial_fit on the training data first), "
                              "received an empty accumulator")
-        self.controller = controller
+        super().__init__(controller)
         self.recursive = recursive
         self.update_every = check_int("update_every", update_every, 1)
         self.guard_window = check_int("guard_window", guard_window, 0)
@@ -109,10 +112,9 @@ class AdaptiveKoopman:
         if np.any(self.dither < 0) or not np.all(np.isfinite(self.dither)):
             raise ValueError(f"dither: expected finite standard deviations >= 0, received {self.dither.tolist()}")
         self._rng = np.random.default_rng(seed)
-        self.horizon = controller.horizon
-        self.n_inputs = m
         model = recursive.model
-        self._n, self._d = model.n_outputs_, model.n_delays
+        self._n = model.n_outputs_
+        self._history = StateHistory.for_model(model)      # the controllers' history convention
         keep = max(self.guard_window, self.pe_window, self.update_every)
         self._Phi: deque = deque(maxlen=keep)
         self._Y: deque = deque(maxlen=keep)
@@ -124,17 +126,7 @@ class AdaptiveKoopman:
         self._k = 0
         self.reset()
 
-    # -- contract -----------------------------------------------------------------------------
-    @property
-    def output_selection(self) -> Any:
-        """The wrapped controller's output selection ``C_ref (n_ref, n)``, or None."""
-        return getattr(self.controller, "output_selection", None)
-
-    @property
-    def u_bounds(self) -> Any:
-        """The wrapped controller's input bounds ``(lo (m,), hi (m,))``, or None."""
-        return getattr(self.controller, "u_bounds", None)
-
+    # -- contract (every other member is the inner controller's, see ControllerWrapper) ------------
     @property
     def model_(self) -> Any:
         """The model the controller currently runs on (the last accepted one)."""
@@ -142,12 +134,11 @@ class AdaptiveKoopman:
 
     def reset(self, u_init: Any = None) -> None:
         """Reset the controller and start a new data segment; the adapted model is kept."""
-        self.controller.reset(u_init)
-        self._ys: deque = deque(maxlen=self._d + 2)
-        self._us: deque = deque(maxlen=self._d + 1)
-        if self._d:
-            u0 = np.zeros(self.n_inputs) if u_init is None else as_vector("u_init", u_init, self.n_inputs)
-            self._pre = [u0.copy()] * self._d
+        self.inner.reset(u_init)
+        self.last_result: MPCResult | None = None
+        u0 = None if u_init is None else as_vector("u_init", u_init, self.n_inputs)
+        self._history.reset(u0)
+        self._x: np.ndarray | None = None
         self._u_applied: np.ndarray | None = None
         if not hasattr(self, "_model"):
             self._model = copy.deepcopy(self.recursive.model_)
@@ -156,51 +147,41 @@ class AdaptiveKoopman:
     def observe_applied(self, u: Any) -> None:
         """Record the input the plant received after the latest step (m,)."""
         u = as_vector("u", u, self.n_inputs)
-        self.controller.observe_applied(u)
+        self.inner.observe_applied(u)
         self._u_applied = u.copy()
 
     def step(self, y: Any, reference: Any) -> Any:
         """Adapt on the pair ending at ``y`` (n,), then one step of the wrapped controller."""
         y = as_vector("y", y, self._n)
         t0 = time.perf_counter()
-        if self._u_applied is not None:
-            self._record(y, self._u_applied)
-        else:
-            self._ys.clear()
-            self._us.clear()
-            if self._d:                                  # the controller's history convention
-                self._ys.extend([y] * (self._d + 1))
-                self._us.extend(self._pre)
-            else:
-                self._ys.append(y)
+        x_prev = self._x
+        if x_prev is not None:
+            self._history.record_input(self._u_applied)
+        self._x = self._history.state(y).copy()
+        if x_prev is not None:
+            self._record(x_prev, self._u_applied, self._x)
         self.update_time_ += time.perf_counter() - t0
-        res = self.controller.step(y, reference)
+        res = self.inner.step(y, reference)
         self._u_applied = res.u.copy()                  # until observe_applied says otherwise
         self._k += 1
-        if not np.any(self.dither):
-            return res
-        u = res.u + self.dither * self._rng.standard_normal(self.n_inputs)
-        if self.u_bounds is not None:
-            u = np.clip(u, self.u_bounds[0], self.u_bounds[1])
-        self._u_applied = u
-        self.controller.observe_applied(u)
-        from ..mpc.result import MPCResult
-
-        return MPCResult(u, res.u_plan, res.y_pred, res.cost, res.status, res.solve_time, res.message)
+        if np.any(self.dither):
+            u = res.u + self.dither * self._rng.standard_normal(self.n_inputs)
+            if self.u_bounds is not None:
+                u = np.clip(u, self.u_bounds[0], self.u_bounds[1])
+            self._u_applied = u
+            self.inner.observe_applied(u)
+            res = MPCResult(u, res.u_plan, res.y_pred, res.cost, res.status, res.solve_time, res.message,
+                            getattr(res, "iterations", None))
+        self.last_result = res
+        return res
 
     # -- adaptation ---------------------------------------------------------------------------
-    def _record(self, y: np.ndarray, u: np.ndarray) -> None:
-        self._us.append(u)
-        self._ys.append(y)
-        d = self._d
-        if len(self._ys) < d + 2:
-            return
-        Yh, Uh = np.array(self._ys), np.array(self._us)
-        X = delay_states(Yh, np.vstack([Uh, Uh[-1:]]), d)
+    def _record(self, x: np.ndarray, u: np.ndarray, x_next: np.ndarray) -> None:
+        """Keep the snapshot pair ``(x[k], u[k], x[k+1])`` (snapshot states of the model's delay embedding)."""
         rec = self.recursive
-        self._Phi.append(rec.regressor(X[:1], Uh[-1:])[0])
-        self._Y.append(rec.model.lift_(X[1:])[0])
-        self._base.append(np.concatenate([X[0], Uh[-1]]))
+        self._Phi.append(rec.regressor(x[None], u[None])[0])
+        self._Y.append(rec.model.lift_(x_next[None])[0])
+        self._base.append(np.concatenate([x, u]))
         self._pending += 1
         if self._pending >= self.update_every:
             self._offer()
@@ -232,15 +213,24 @@ class AdaptiveKoopman:
             return
         rec = self.recursive
         rec.add_rows(Phi_all[-k:], Y_all[-k:])
-        rec.refit()
-        cand = rec.matrices()
         decision = UpdateDecision.ACCEPTED
-        if self.guard_window:
+        try:
+            rec.refit()
+        except FloatingPointError as exc:           # the fit is unchanged; the controller keeps its model
+            log.warning("AdaptiveKoopman: update refused at step %d: %s", self._k, exc)
+            decision = UpdateDecision.REJECTED
+        cand = rec.matrices()
+        if self.guard_window and decision is UpdateDecision.ACCEPTED:
             P, Y = Phi_all[-self.guard_window:], Y_all[-self.guard_window:]
             if self._err(cand, P, Y) > self._err(self._mats, P, Y):
                 decision = UpdateDecision.REJECTED
         if decision is UpdateDecision.ACCEPTED:
-            self.controller.set_model(*cand)
+            try:
+                self.inner.set_model(*cand)
+            except ValueError as exc:               # the controller refused the QP; its old model stays in use
+                log.warning("AdaptiveKoopman: model refused at step %d: %s", self._k, exc)
+                decision = UpdateDecision.REJECTED
+        if decision is UpdateDecision.ACCEPTED:
             self._mats = tuple(np.array(a, copy=True) for a in cand)
             self._model = copy.deepcopy(rec.model_)
             self.n_swaps_ += 1
