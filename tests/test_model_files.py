@@ -438,3 +438,34 @@ def test_only_model_file_errors_escape(saved, tmp_path):
             load_model(path)
         except ModelFileError:
             pass
+
+
+def test_only_model_file_errors_escape_from_edited_headers(saved, tmp_path):
+    """Random edits of the JSON header (values replaced by numbers, strings, lists, NaN, huge
+    integers, keys deleted) of the three realizations: every failure is a ModelFileError."""
+    import copy
+    import random
+
+    rnd = random.Random(0)
+    values = [None, -1, 0, 2.5, 1e300, float("nan"), "x", [], {}, [1, 2], True, 10 ** 30, {"type": "Monomials"}]
+
+    def edit(obj):
+        keys = list(obj) if isinstance(obj, dict) else range(len(obj))
+        k = rnd.choice(list(keys))
+        if isinstance(obj[k], (dict, list)) and obj[k] and rnd.random() < 0.5:
+            edit(obj[k])
+        elif isinstance(obj, dict) and rnd.random() < 0.15:
+            del obj[k]
+        else:
+            obj[k] = copy.deepcopy(rnd.choice(values))
+
+    for name in ("linear", "bilinear", "nonlinear"):
+        meta0, arrays = _read(saved[name][1])
+        for _ in range(100):
+            meta = copy.deepcopy(meta0)
+            for _ in range(rnd.randint(1, 3)):
+                edit(meta)
+            try:
+                load_model(_write(tmp_path / "h.npz", meta, arrays))
+            except ModelFileError:
+                pass
