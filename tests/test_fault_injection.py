@@ -398,7 +398,8 @@ def test_row16_sigterm_and_sighup_zero_the_outputs_from_the_host(tmp_path, sig, 
                     proc.wait(timeout=10)
                 err = proc.stderr.read()
                 proc.stderr.close()
-            time.sleep(0.8)
+            time.sleep(0.8)    # zero from the host within 2 ms of the signal (measured beside a CPU hog); on a
+            wait_for(lambda: fw.time_of_zero_after(t_sig) is not None, 5.0)   # loaded host this thread may run late
             t_zero = fw.time_of_zero_after(t_sig)
         finally:
             emu.stop()

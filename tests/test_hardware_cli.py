@@ -147,7 +147,10 @@ def test_a_cli_process_on_hardware_leaves_the_pressures_at_zero_when_stopped(tmp
                     proc.wait(timeout=10)
                 err = proc.stderr.read()
                 proc.stderr.close()
-            time.sleep(0.8)
+            time.sleep(0.8)    # zero from the host within 2 ms of the signal, from the 0.5 s firmware watchdog
+            deadline = time.monotonic() + 5.0    # 0.46-0.50 s after a SIGKILL (beside a CPU hog); this process's
+            while fw.time_of_zero_after(t_sig) is None and time.monotonic() < deadline:   # firmware thread may run late
+                time.sleep(0.02)
             t_zero = fw.time_of_zero_after(t_sig)
         finally:
             emu.stop()
