@@ -1,6 +1,6 @@
 """What moved: the old import paths and names of softkoop and where they live now, in one table.
 
-:data:`MOVED` maps an old dotted path to its new place. Three kinds of entry, told apart by the key:
+:data:`MOVED` maps an old dotted path to its new place. Four kinds of entry (:func:`kind` tells them apart):
 
 * a **module** (``"softkoop.lmpc"``): ``import softkoop.lmpc`` and ``from softkoop.lmpc import ...``
   resolve to the new module with a ``DeprecationWarning`` naming it (:class:`MovedModuleFinder`, installed
@@ -12,6 +12,7 @@
   :class:`MovedError` naming the new place (no import of the new place: no circle); with
   ``moved_names(__name__, resolve=True)`` the name is imported from its new place with a
   ``DeprecationWarning`` instead;
+* a **removed** module: a value starting with ``"-"`` (see above);
 * a renamed **argument** or **attribute** (``"softkoop.baselines.NLARX(degree=...)"``,
   ``"softkoop.baselines.SubspaceModel.n_history"``): ``@renamed_arguments("softkoop.baselines.NLARX")`` on
   the class refuses the old keyword with a ``TypeError``; a class ``__getattr__`` raising
