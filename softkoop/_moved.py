@@ -74,6 +74,8 @@ MOVED: dict[str, tuple[str, str]] = {
     "softkoop.koopman.adaptive": ("softkoop.mpc.adaptive", "0.2"),
     "softkoop.koopman.AdaptiveKoopman": ("softkoop.mpc.AdaptiveKoopman", "0.2"),
     "softkoop.koopman.UpdateDecision": ("softkoop.mpc.UpdateDecision", "0.2"),
+    # the hardware wire format got its own name (softkoop.mpc.protocol is the controller contract)
+    "softkoop.hardware.protocol": ("softkoop.hardware.wire", "0.2"),
     # Playback answers with the controllers' own result type
     "softkoop.hardware.playback.PlaybackResult": ("softkoop.mpc.MPCResult", "0.2"),
     "softkoop.hardware.playback.PlaybackStatus": ("softkoop.mpc.SolveStatus", "0.2"),
