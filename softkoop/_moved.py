@@ -1,6 +1,6 @@
 """What moved: the old import paths and names of softkoop and where they live now, in one table.
 
-:data:`MOVED` maps an old dotted path to its new place. Three kinds of entry, told apart by the key:
+:data:`MOVED` maps an old dotted path to its new place. Four kinds of entry (:func:`kind` tells them apart):
 
 * a **module** (``"softkoop.lmpc"``): ``import softkoop.lmpc`` and ``from softkoop.lmpc import ...``
   resolve to the new module with a ``DeprecationWarning`` naming it (:class:`MovedModuleFinder`, installed
@@ -12,6 +12,7 @@
   :class:`MovedError` naming the new place (no import of the new place: no circle); with
   ``moved_names(__name__, resolve=True)`` the name is imported from its new place with a
   ``DeprecationWarning`` instead;
+* a **removed** module: a value starting with ``"-"`` (see above);
 * a renamed **argument** or **attribute** (``"softkoop.baselines.NLARX(degree=...)"``,
   ``"softkoop.baselines.SubspaceModel.n_history"``): ``@renamed_arguments("softkoop.baselines.NLARX")`` on
   the class refuses the old keyword with a ``TypeError``; a class ``__getattr__`` raising
@@ -73,6 +74,8 @@ MOVED: dict[str, tuple[str, str]] = {
     "softkoop.koopman.adaptive": ("softkoop.mpc.adaptive", "0.2"),
     "softkoop.koopman.AdaptiveKoopman": ("softkoop.mpc.AdaptiveKoopman", "0.2"),
     "softkoop.koopman.UpdateDecision": ("softkoop.mpc.UpdateDecision", "0.2"),
+    # the hardware wire format got its own name (softkoop.mpc.protocol is the controller contract)
+    "softkoop.hardware.protocol": ("softkoop.hardware.wire", "0.2"),
     # Playback answers with the controllers' own result type
     "softkoop.hardware.playback.PlaybackResult": ("softkoop.mpc.MPCResult", "0.2"),
     "softkoop.hardware.playback.PlaybackStatus": ("softkoop.mpc.SolveStatus", "0.2"),
