@@ -74,13 +74,13 @@ def drive(config, plan: LoopPlan, rig, controller, reference, out_path, section,
                           f"disagrees with the model by more than 1 %: {exc}") from exc
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{section}: {exc}") from exc
-    rec = Recorder(out_path, rig.calibration.n_channels, rig.source.n_outputs, meta, overwrite=True)
-    loop.recorder = rec
-    try:
-        with loop:
+    with loop:                           # the devices answer first: a port that cannot be opened costs no file
+        rec = Recorder(out_path, rig.calibration.n_channels, rig.source.n_outputs, meta, overwrite=True)
+        loop.recorder = rec
+        try:
             report = loop.run(n_ticks=n_ticks, progress=progress)
-    finally:
-        rec.close()
+        finally:
+            rec.close()
     log.info("%s: %d ticks, %d deadline misses, faults %s -> %s", report.status.value, report.ticks,
              report.deadline_misses, dict(report.faults), out_path)
     return report
@@ -125,7 +125,7 @@ def command(args, fn) -> int:
     config: dict = {}
     try:
         config = load_config(args.config)
-        for assignment in args.set:
+        for assignment in args.set:          # --set first: the explicit options below win over it
             set_key(config, assignment)
         if args.seed is not None:
             if args.seed < 0:

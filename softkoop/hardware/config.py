@@ -19,7 +19,7 @@ from .settings import LoopSettings
 
 __all__ = ["ConfigError", "load_config", "check_tables", "number", "integer", "boolean", "string",
            "loop_settings", "check_section", "check_output", "load_reference", "check_rig_values", "check_ticks",
-           "set_key", "MAX_DURATION", "MAX_TICKS", "MAX_CHANNELS", "MAX_OUTPUTS", "MAX_DEPTH", "MAX_CONFIG_BYTES",
+           "set_key", "MAX_DURATION", "MAX_HORIZON", "MAX_TICKS", "MAX_CHANNELS", "MAX_OUTPUTS", "MAX_DEPTH", "MAX_CONFIG_BYTES",
            "SECTIONS"]
 
 #: longest run a configuration may ask for, s (about 116 days)
@@ -28,6 +28,8 @@ MAX_DURATION = 1e7
 MAX_TICKS = 10_000_000
 #: most pressure channels (the wire protocol's limit) and most measured outputs of a rig
 MAX_CHANNELS, MAX_OUTPUTS = 32, 1000
+#: longest prediction horizon a configuration may ask for, samples (the condensed QP grows with its square)
+MAX_HORIZON = 1000
 #: deepest nesting of tables and arrays in a configuration, and its largest size in bytes
 MAX_DEPTH, MAX_CONFIG_BYTES = 16, 1_000_000
 
@@ -168,7 +170,9 @@ def loop_settings(loop: dict) -> tuple[LoopSettings, float | None, float]:
         key = f"loop.{name}"
         if isinstance(default, bool):
             kwargs[name] = boolean(key, value)
-        elif isinstance(default, int) or name == "horizon":
+        elif name == "horizon":
+            kwargs[name] = _value(key, "horizon", value)
+        elif isinstance(default, int):
             kwargs[name] = integer(key, value, 1)
         else:
             kwargs[name] = number(key, value, unit="V" if name in ("max_slew", "ack_tolerance") else "periods")
@@ -201,7 +205,10 @@ def _value(key: str, kind: str, value):
     if kind == "seed":
         return integer(key, value, 0)
     if kind == "horizon":
-        return integer(key, value, 1)
+        v = integer(key, value, 1)
+        if v > MAX_HORIZON:
+            raise ConfigError(f"{key}: expected an integer in [1, {MAX_HORIZON}] (samples), received {value!r}")
+        return v
     if kind == "bool":
         return boolean(key, value)
     if kind == "selection":
@@ -339,6 +346,8 @@ def check_output(key: str, path, overwrite: bool, inputs=(), suffix: str | None 
         the inputs, or an existing file without ``overwrite``.
     """
     p = Path(path)
+    if p.is_dir():
+        raise ConfigError(f"{key}: expected a file path, received the folder {str(p)!r}")
     if suffix is not None and p.suffix != suffix:
         p = p.with_name(p.name + suffix)
     if p.suffix.lower() == ".json":
