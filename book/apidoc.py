@@ -78,14 +78,18 @@ def page(sub: str) -> str:
     return "\n".join(out) + "\n"
 
 
+def write_if_changed(path: Path, text: str) -> None:
+    """Write ``text`` unless ``path`` holds it already (Sphinx then does not re-read the page)."""
+    if not path.exists() or path.read_text() != text:
+        path.write_text(text)
+
+
 def write_pages(subpackages: tuple[str, ...]) -> list[Path]:
     """Write one page per subpackage into ``book/api/`` (only when its text changed)."""
     API.mkdir(exist_ok=True)
     paths = []
     for sub in subpackages:
         path = API / f"{sub}.md"
-        text = page(sub)
-        if not path.exists() or path.read_text() != text:
-            path.write_text(text)
+        write_if_changed(path, page(sub))
         paths.append(path)
     return paths

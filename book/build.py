@@ -1,11 +1,15 @@
 """The main job: execute every chapter notebook in full mode, gather the scorecard, build the HTML book.
 
-Usage: ``python book/build.py [--fast] [--only NAME ...] [--no-execute] [--no-html]``
+Usage: ``python book/build.py [--fast] [--only NAME ...] [--force] [--jobs N] [--no-execute] [--no-html]``
 
 * Every notebook in ``notebooks/`` must be listed in ``book/_toc.yml`` (and vice versa); each is executed
-  by :func:`softkoop._notebooks.execute_notebook` (papermill without nbclient's lost-wake-up hang) with
-  ``FAST`` and ``RESULTS_DIR`` injected after its ``parameters`` cell and written next to this file, where
-  Jupyter Book renders it (Jupyter Book itself executes nothing).
+  by ``book/_notebooks.py`` (papermill without nbclient's lost-wake-up hang; the kernel ends with the
+  notebook) with ``FAST`` and ``RESULTS_DIR`` injected after its ``parameters`` cell and written next to
+  this file, where Jupyter Book renders it (Jupyter Book itself executes nothing).
+* Incremental: a chapter runs only when its notebook, the package sources, the thesis data, the
+  environment or the parameters changed since it last ran here (content hashes; ``book/chapters.py``),
+  two at a time (``--jobs``), each kernel on one BLAS thread. The build prints each chapter's start, end
+  and time, and each cell as it starts with the estimate from the last run (``book/_build/.cache``).
 * The kernels get ``SOFTKOOP_PLOTLYJS`` = :data:`PLOTLYJS`: every interactive page loads the one vendored
   plotly.js (``book/_static/vendor/plotly.min.js``, cached by the browser) instead of 4.8 MB inline. The
   path is relative to the page, so every chapter notebook must sit at the root of the book (checked).
@@ -37,6 +41,21 @@ PLOTLYJS = "_static/vendor/plotly.min.js"
 #: Longest a single cell may run, s (full-mode fits and closed loops have cells of many minutes; a missed
 #: wake-up no longer waits for it, so a generous value costs nothing).
 CELL_TIMEOUT = {"fast": 1200, "full": 3600}
+#: Stamps and timings of the executed chapters (book/chapters.py).
+CACHE = BOOK / "_build" / ".cache"
+
+
+def shared_dependencies() -> dict[str, list[Path]]:
+    """What every chapter depends on besides its notebook: the package, the thesis data, the environment."""
+    from softkoop.data.datasets import FILES, locate
+
+    data = []
+    for name in sorted(FILES):
+        try:
+            data.append(locate(name, download=False, verify=False))
+        except FileNotFoundError:
+            data.append(Path(name))          # digested as missing: finding it later re-executes
+    return {"softkoop": [ROOT / "softkoop"], "data": data, "environment": [ROOT / "environment.txt"]}
 
 
 def toc_files() -> list[str]:
@@ -299,6 +318,9 @@ def main() -> int:
     ap.add_argument("--only", nargs="*", default=None, help="execute only these notebooks (others keep their "
                     "previous executed copy)")
     ap.add_argument("--no-execute", action="store_true", help="reuse executed copies; only rebuild the HTML")
+    ap.add_argument("--force", action="store_true", help="execute every chapter, also those whose stamp is fresh")
+    ap.add_argument("--jobs", type=int, default=int(os.environ.get("BOOK_JOBS", "2")),
+                    help="chapters executed at the same time (default 2, or $BOOK_JOBS)")
     ap.add_argument("--no-html", action="store_true", help="execute (and write results) but do not build the HTML")
     args = ap.parse_args()
 
@@ -319,20 +341,27 @@ def main() -> int:
               f"root: {nested})", file=sys.stderr)
         return 2
     os.environ["SOFTKOOP_PLOTLYJS"] = PLOTLYJS
+    sys.path.insert(0, str(ROOT))
+    sys.path.insert(0, str(BOOK))
     if not args.no_execute:
-        sys.path.insert(0, str(ROOT))
-        from softkoop._notebooks import execute_notebook
+        from chapters import Chapter, run_chapters
 
-        for name in present:
-            if args.only is not None and name not in args.only:
-                continue
-            t0 = time.perf_counter()
-            print(f"[book] executing {name} ({'fast' if args.fast else 'full'} mode) ...", flush=True)
-            execute_notebook(NOTEBOOKS / f"{name}.ipynb", BOOK / f"{name}.ipynb",
-                             {"FAST": bool(args.fast), "RESULTS_DIR": str(results_dir)}, cwd=NOTEBOOKS,
-                             cell_timeout=CELL_TIMEOUT["fast" if args.fast else "full"])
-            _hide_injected_parameters(BOOK / f"{name}.ipynb")
-            print(f"[book] {name}: {time.perf_counter() - t0:.1f} s", flush=True)
+        chapters = [Chapter(n, NOTEBOOKS / f"{n}.ipynb", BOOK / f"{n}.ipynb", results_dir / f"{n}.json")
+                    for n in present if args.only is None or n in args.only]
+        t0 = time.perf_counter()
+        outcomes = run_chapters(chapters, {"FAST": bool(args.fast), "RESULTS_DIR": str(results_dir)},
+                                shared_dependencies(), cache_dir=CACHE, cwd=NOTEBOOKS,
+                                cell_timeout=CELL_TIMEOUT["fast" if args.fast else "full"],
+                                mode="fast" if args.fast else "full", jobs=args.jobs, force=args.force,
+                                after=lambda ch: _hide_injected_parameters(ch.output),
+                                env={"PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT),
+                                                                                 os.environ.get("PYTHONPATH")]))})
+        print("[book] chapters: " + ", ".join(f"{o.name} {o.status}" + (f" {o.seconds:.0f} s" if o.seconds else "")
+                                             for o in outcomes) + f"; {time.perf_counter() - t0:.0f} s", flush=True)
+        failed = [o.name for o in outcomes if o.status == "failed"]
+        if failed:
+            print(f"build: these chapters failed (their tracebacks are above): {failed}", file=sys.stderr)
+            return 1
     if args.no_html:
         return 0
     for name in present:
@@ -340,18 +369,16 @@ def main() -> int:
             print(f"build: {name} has no executed copy; run without --no-execute", file=sys.stderr)
             return 2
 
-    sys.path.insert(0, str(ROOT))
-    sys.path.insert(0, str(BOOK))
     import softkoop
-    from apidoc import write_pages
+    from apidoc import write_if_changed, write_pages
     from softkoop.analysis.results import scorecard_markdown
 
     write_pages(softkoop._SUBPACKAGES)
-    (BOOK / "thesis_index.md").write_text(thesis_index_page())
-    (BOOK / "performance.md").write_text(performance_page(RESULTS))   # the committed bench_*.json, also with --fast
+    write_if_changed(BOOK / "thesis_index.md", thesis_index_page())
+    write_if_changed(BOOK / "performance.md", performance_page(RESULTS))   # the committed bench_*.json, also with --fast
     files = [f for f in sorted(results_dir.glob("*.json")) if f.stem in present]   # not bench_*.json
     titles, link = scorecard_links([f.stem for f in files])
-    (BOOK / "scorecard.md").write_text(scorecard_markdown(files, titles=titles, link=link))
+    write_if_changed(BOOK / "scorecard.md", scorecard_markdown(files, titles=titles, link=link))
     cmd = [str(Path(sys.executable).parent / "jupyter-book"), "build", str(BOOK), "-W", "--keep-going"]
     print("[book]", " ".join(cmd), flush=True)
     rc = subprocess.call(cmd)

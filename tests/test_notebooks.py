@@ -2,22 +2,26 @@
 
 One test per notebook in ``notebooks/``. The notebook's ``parameters`` cell must define ``FAST`` and
 ``RESULTS_DIR``; the test injects ``FAST=True`` and a temporary ``RESULTS_DIR``. Execution goes through
-:func:`softkoop._notebooks.execute_notebook` (kernel sockets polled in short slices: see that module for
-the lost-wake-up hang it removes). A cell running longer than :data:`CELL_TIMEOUT` fails the test naming
-the cell; a notebook longer than :data:`NOTEBOOK_TIMEOUT` is stopped by pytest-timeout. Notebooks that
+``execute_notebook`` of ``book/_notebooks.py`` (build tooling beside the book: kernel sockets polled in
+short slices, see that module for the lost-wake-up hang it removes; the kernel ends with the notebook).
+A cell running longer than :data:`CELL_TIMEOUT` fails the test naming the cell; a notebook longer than :data:`NOTEBOOK_TIMEOUT` is stopped by pytest-timeout. Notebooks that
 read the thesis's public data take the ``thesis_data`` fixture (tests/conftest.py).
 """
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 
 import nbformat
 import pytest
 
-from softkoop._notebooks import execute_notebook
 from softkoop.analysis.results import read_results
 
 ROOT = Path(__file__).resolve().parents[1]
+_spec = importlib.util.spec_from_file_location("book_notebooks", ROOT / "book" / "_notebooks.py")
+_notebooks = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(_notebooks)
+execute_notebook = _notebooks.execute_notebook
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 CELL_TIMEOUT = 180      # s per cell in fast mode (the slowest, ch6 part (b), took over 120 s once at load 13)
 NOTEBOOK_TIMEOUT = 300  # s per notebook in fast mode (median 5-40 s)
