@@ -52,3 +52,16 @@ def test_plot_channels_labels_every_column_and_checks_shapes():
     with pytest.raises(ValueError, match=r"y: expected shape \(5, n\)"):
         plot_channels(ax, np.arange(5), np.zeros((4, 3)), ["u1", "u2", "u3"])
     plt.close(fig)
+
+
+def test_use_book_style_prints_warnings_without_file_paths(monkeypatch):
+    import warnings
+
+    from softkoop.analysis.plotting import short_warning, use_book_style
+
+    monkeypatch.setattr(warnings, "formatwarning", warnings.formatwarning)    # restored after the test
+    assert "/work/x.py:3" in warnings.formatwarning("radius 1.02", RuntimeWarning, "/work/x.py", 3)
+    use_book_style()
+    assert warnings.formatwarning is short_warning         # what warnings.showwarning prints through
+    assert warnings.formatwarning("radius 1.02", RuntimeWarning, "/work/x.py", 3, "y = f()") == \
+        "RuntimeWarning: radius 1.02\n"

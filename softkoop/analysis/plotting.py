@@ -1,6 +1,7 @@
 """One figure style for the whole book: SVG, readable fonts, curves that stay apart.
 
-Call :func:`use_book_style` once at the top of a notebook. Figures are then SVG (sharp at any zoom),
+Call :func:`use_book_style` once at the top of a notebook (it also prints warnings as one line,
+``Category: message``, without the machine's file paths: :func:`short_warning`). Figures are then SVG (sharp at any zoom),
 sized for the book's text column (about 780 px): the default figure is 7 in wide, which the
 browser shows at its natural size (1 pt = 1.33 px), so 10 pt tick labels are 10 pt on screen. Wider
 figures are shrunk to the column; keep them at most :data:`MAX_WIDTH_IN` inches so that text stays at
@@ -15,11 +16,13 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import warnings
 from typing import Any, Iterator, Sequence
 
 import numpy as np
 
-__all__ = ["BOOK_STYLE", "MAX_WIDTH_IN", "use_book_style", "book_style", "mark_lines", "plot_channels"]
+__all__ = ["BOOK_STYLE", "MAX_WIDTH_IN", "use_book_style", "short_warning", "book_style", "mark_lines",
+           "plot_channels"]
 
 _log = logging.getLogger(__name__)
 
@@ -65,8 +68,19 @@ def _style() -> dict[str, Any]:
 BOOK_STYLE: dict[str, Any] = _style()
 
 
+def short_warning(message: Warning | str, category: type[Warning], filename: str, lineno: int,
+                  line: str | None = None) -> str:
+    """A warning as the book prints it: ``"UserWarning: message\\n"`` (no file path, line or source).
+
+    The signature of :func:`warnings.formatwarning`, which :func:`use_book_style` replaces with it.
+    """
+    return f"{category.__name__}: {message}\n"
+
+
 def use_book_style(formats: Sequence[str] = ("svg",)) -> None:
-    """Apply the book's matplotlib style and, inside IPython, the inline figure format.
+    """Apply the book's matplotlib style, the short warning format and, inside IPython, the figure format.
+
+    Warnings are then formatted by :func:`short_warning` (a book page shows no machine paths).
 
     Parameters
     ----------
@@ -84,6 +98,7 @@ def use_book_style(formats: Sequence[str] = ("svg",)) -> None:
     import matplotlib as mpl
 
     mpl.rcParams.update(BOOK_STYLE)
+    warnings.formatwarning = short_warning
     try:
         from IPython import get_ipython
     except ImportError:          # pragma: no cover - IPython is a dependency of the notebooks only
