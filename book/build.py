@@ -291,8 +291,8 @@ def performance_page(results_dir: Path | str = RESULTS) -> str:
                  "|:--|--:|:--|--:|--:|--:|:--|"]
         for r in groups[name]:
             base = _fmt_time(r["baseline_s"]) if _is_number(r.get("baseline_s")) else ""
-            if r.get("baseline_name"):
-                base = f"{base} ({r['baseline_name']})" if base else f"({r['baseline_name']})"
+            if r.get("baseline_name"):              # "8.50 µs, bare daqp.Model (H and f updated)": no added brackets
+                base = ", ".join(filter(None, [base, str(r["baseline_name"])]))
             notes = [n for k, v in r.items() if k not in _BENCH_COLUMNS and (n := _note(k, v))]
             cells = [r.get("case", ""),
                      _fmt_time(r["ours_s"]) if _is_number(r.get("ours_s")) else "", base,

@@ -43,7 +43,8 @@ def test_synthetic_results(tmp_path):
         _row(case="K-MPC a|b *x*", ours_s=1.751200034050271e-05, baseline_s=8.496001100866124e-06,
              baseline_name="bare daqp.Model", ratio=2.061205046067785, p95_s=0.004875281098065898,
              statuses={"OPTIMAL": 287, "FALLBACK": 12}),
-        _row(case="no baseline", ours_s=0.5, load_avg=None, machine="box (4 cores)")])
+        _row(case="no baseline", ours_s=0.5, load_avg=None, machine="box (4 cores)"),
+        _row(case="named only", baseline_name="bare daqp.Model (H and f updated)")])
     page = build.performance_page(tmp_path)
 
     assert page.startswith("# Performance\n") and page.count("\n# ") == 0
@@ -51,13 +52,14 @@ def test_synthetic_results(tmp_path):
     # sections in the fixed order, then the others by name
     assert re.findall(r"^## (.*)$", page, re.M) == ["mpc", "fit", "zeta"]
 
-    first, second = _table_rows(page, "mpc")
-    assert first == ("| K-MPC a\\|b \\*x\\* | 17.5 µs | 8.50 µs (bare daqp.Model) | 2.06x |  | 1.2 "
+    first, second, third = _table_rows(page, "mpc")
+    assert first == ("| K-MPC a\\|b \\*x\\* | 17.5 µs | 8.50 µs, bare daqp.Model | 2.06x |  | 1.2 "
                      "| p95 4.88 ms; statuses OPTIMAL 287, FALLBACK 12 |")
     assert _cells(first)[0] == "K-MPC a\\|b \\*x\\*" and len(_cells(first)) == 7      # the escaped | is no column
     assert _cells(second) == ["no baseline", "500 ms", "", "", "", "", ""]          # missing values: empty cells
+    assert _cells(third)[2] == "bare daqp.Model (H and f updated)"                  # no doubled brackets
     (fit,) = _table_rows(page, "fit")
-    assert _cells(fit) == ["b/pykoop", "29.4 s", "10.9 s (bare dsyrk)", "2.70x", "3422 MB", "1.2", "agree 5.15e-06"]
+    assert _cells(fit) == ["b/pykoop", "29.4 s", "10.9 s, bare dsyrk", "2.70x", "3422 MB", "1.2", "agree 5.15e-06"]
 
 
 def test_adaptive_units():
@@ -86,7 +88,8 @@ def test_real_results():
     digits = [len(m.replace(".", "").lstrip("0")) for m in re.findall(r"\d+\.\d+", page)]
     assert max(digits) <= 4, "a raw float on the page"
     if "mpc" in benchmarks:
-        assert re.search(r"\| \d+(\.\d+)? µs \| \d+(\.\d+)? µs \(bare daqp\.Model\) \| \d+\.\d\dx \|", page)
+        assert re.search(r"\| \d+(\.\d+)? µs \| \d+(\.\d+)? µs, bare daqp\.Model \| \d+\.\d\dx \|", page)
+    assert not re.search(r"\([^()|]*\([^()|]*\)\)", page), "doubled brackets on the page"
 
 
 def test_no_bench_files(tmp_path):
