@@ -6,7 +6,9 @@
     softkoop run rig.toml                     # a saved Koopman model + K-MPC/K-BMPC/K-NMPC tracking a reference
     softkoop recording export rec.sqlite      # fold the WAL in: the .sqlite file alone is complete
     softkoop fit rec.sqlite --realization linear --degree 2 --delays 1 -o model.npz
+    softkoop info model.npz                   # realization, lift, delays, Ts, rank, validation error
     softkoop evaluate model.npz val.sqlite --train rec.sqlite --figure rollout.png
+    softkoop run rig.toml --set run.weights.input=0.01 --figure run.svg   # any key overridden, a figure
 
 A configuration has a ``[rig]`` table (see :mod:`softkoop.hardware.rigs`), an optional
 ``[source]`` table (hardware rigs), a ``[loop]`` table (``rate`` in Hz, ``duration`` in s, and any
@@ -36,8 +38,15 @@ A signal the process inherited as ignored (``nohup`` ignores SIGHUP; a backgroun
 script ignores SIGINT) stays ignored and is named in a warning at start; SIGTERM then still stops
 the run.
 
-``fit``, ``evaluate`` and ``recording export`` exit 0 on success and 64 on a bad argument. An
-unexpected exception exits 1 with a traceback.
+``fit``, ``evaluate``, ``info`` and ``recording export`` exit 0 on success and 64 on a bad argument
+or file (named); ``fit`` exits 2 when the validation rollout diverged (nothing saved unless
+``--allow-diverged``). An unexpected exception exits 1 with a traceback.
+
+A ``"module:Class"`` value of ``rig.plant``, ``rig.output`` or ``source.kind`` is a class of the
+user's own, imported from the configuration file's folder (:mod:`softkoop.hardware.plugins`).
+``--set section.key=value`` overrides any key (the value read as TOML) and ``--seed`` the random
+draws; a progress bar is shown only when stderr is a terminal. Every output is checked on its final
+path before anything starts: never one of the command's inputs, a folder or a dangling link.
 """
 from __future__ import annotations
 
