@@ -90,7 +90,7 @@ CASES = [
     ("run onto its reference", "run", RUN.format(rig="", loop="", run="overwrite = true\n").replace('"r.sqlite"', '"ref.npy"'), "input run.reference"),
     ("run onto a folder", "run", RUN.format(rig="", loop="", run="").replace('"r.sqlite"', '"adir"'), "expected a file path, received the folder"),
     ("run onto a dangling link", "run", RUN.format(rig="", loop="", run="").replace('"r.sqlite"', '"dangling.sqlite"'), "is a link to a missing file"),
-    ("loop.rate 24 Hz for a 20 Hz model", "run", RUN.format(rig="", loop="rate = 24.0\n", run=""), "loop.rate: the loop would run at 24 Hz"),
+    ("loop.rate 24 Hz for a 20 Hz model", "run", RUN.format(rig="", loop="rate = 24.0\n", run=""), "loop.rate: sample times disagree by more than 1 %: loop.rate = 24 Hz = 0.0416667 s (24 Hz); the model run.model = 'm.npz' (its Ts_) = 0.05 s (20 Hz); set loop.rate = 20"),
     ("K-BMPC on a linear model", "run", RUN.format(rig="", loop="", run='controller = "K-BMPC"\n'), 'set controller = "K-MPC"'),
     ("--figure with an unknown suffix", "run", RUN.format(rig="", loop="", run='figure = "run.gif"\n'), "run.figure: expected a figure path ending in .png"),
     ("fit --degree 0", "fit", ["fit", "c.sqlite", "--degree", "0", "-o", "x.npz"], "--degree: expected an integer in [1, 10], received 0"),

@@ -75,6 +75,18 @@ def _controller(c: dict, model, cal):
     return ctrl
 
 
+def _check_rate(plan, rig, model, path) -> None:
+    """The loop's period must match the model's ``Ts_`` within 1 % (a :class:`ConfigError` naming ``loop.rate``)."""
+    from ..data.timing import SampleTimeError, common_sample_time
+
+    rate = plan.rate_for(rig)
+    given = f"loop.rate = {rate:g} Hz" if plan.rate is not None else f"the plant's rate {rate:g} Hz (loop.rate not set)"
+    try:
+        common_sample_time((given, 1.0 / rate), (f"the model run.model = {str(path)!r} (its Ts_)", model.Ts_))
+    except SampleTimeError as exc:
+        raise ConfigError(f"loop.rate: {exc}; set loop.rate = {1.0 / model.Ts_:.6g} or fit a model at this rate") from exc
+
+
 def run(config: dict, progress: bool = True, folder=None, inputs: dict | None = None):
     """A saved model and K-MPC (or K-BMPC, K-NMPC) on the rig, tracking ``config["run"]["reference"]``.
 
@@ -109,6 +121,7 @@ def run(config: dict, progress: bool = True, folder=None, inputs: dict | None = 
     with build(config, folder) as rig:
         ctrl = _controller(c, model, rig.calibration)
         reference = load_reference("run.reference", c["reference"], getattr(ctrl, "n_ref", None))
+        _check_rate(plan, rig, model, c["model"])
         timed = TimedController(ctrl)
         report = drive(config, plan, rig, timed, reference, out, "run",
                        {"mode": "run", "model": str(c["model"]), "progress": progress})
