@@ -55,7 +55,7 @@ def test_missing_file_and_existing_output(tmp_path, caplog):
     out.write_bytes(b"")
     caplog.clear()
     assert main(["collect", _cfg(tmp_path, SIM.format(out=out.as_posix())), "--no-progress"]) == EXIT_CONFIG
-    assert "use --overwrite" in caplog.text and "overwrite=True" not in caplog.text
+    assert "(--overwrite) to replace it" in caplog.text and "overwrite=True" not in caplog.text
     caplog.clear()
     assert main(["collect", _cfg(tmp_path, SIM.format(out=(tmp_path / "o.json").as_posix()))]) == EXIT_CONFIG
     assert "not ending in .json" in caplog.text

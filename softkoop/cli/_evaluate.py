@@ -28,11 +28,8 @@ def main(args) -> int:
     p = Path(args.model)
     if not p.is_file():
         raise ConfigError(f"model: expected a saved model file (.npz), received {str(p)!r} (no such file)")
-    figure = check_figure("--figure", args.figure)
-    if figure is not None:
-        inputs = [p, *args.recordings, *(args.train or ())]
-        if figure.exists() and any(figure.resolve() == Path(q).resolve() for q in inputs if Path(q).exists()):
-            raise ConfigError(f"--figure: {str(figure)!r} is also an input of this command")
+    figure = check_figure("--figure", args.figure,
+                          {"model": p, **{f"recording {q}": q for q in [*args.recordings, *(args.train or ())]}})
     try:
         model = load_model(p)
     except Exception as exc:

@@ -130,19 +130,17 @@ def format_summary(s: RunSummary) -> str:
     return "".join(f"{k:{width}}  {v}\n" for k, v in rows)
 
 
-def check_figure(key: str, path) -> Path | None:
-    """``path`` as a figure to write: a known suffix, an existing folder, not a folder itself."""
+def check_figure(key: str, path, inputs=None) -> Path | None:
+    """``path`` as a figure to write: a known suffix, an existing folder, not a folder itself, none of ``inputs``."""
+    from ..hardware.config import check_output
+
     if path is None:
         return None
     p = Path(path)
     if p.suffix.lower() not in FIGURE_SUFFIXES:
         raise ConfigError(f"{key}: expected a figure path ending in {', '.join(FIGURE_SUFFIXES)}, "
                           f"received {str(p)!r}")
-    if not p.parent.is_dir():
-        raise ConfigError(f"{key}: the folder {str(p.parent)!r} of {str(p)!r} does not exist")
-    if p.is_dir():
-        raise ConfigError(f"{key}: expected a file path, received the folder {str(p)!r}")
-    return p
+    return check_output(key, p, True, inputs or {})
 
 
 def plot_tracking(path: Path, recording: dict, reference, ctrl, rate: float, title: str = "") -> Path:

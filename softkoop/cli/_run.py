@@ -109,9 +109,7 @@ def run(config: dict, progress: bool = True, folder=None, inputs: dict | None = 
     plan = loop_plan(config)
     sources = {**(inputs or {}), "run.model": c["model"], "run.reference": c["reference"]}
     out = check_output("run.output", c.get("output", "run.sqlite"), c.get("overwrite", False), sources)
-    figure = check_figure("run.figure", c.get("figure"))
-    if figure is not None:
-        check_output("run.figure", figure, True, {**sources, "run.output": out})
+    figure = check_figure("run.figure", c.get("figure"), {**sources, "run.output": out})
     if not Path(c["model"]).is_file():
         raise ConfigError(f"run.model: expected a saved model (.npz), received {c['model']!r} (no such file)")
     try:

@@ -345,28 +345,18 @@ def check_output(key: str, path, overwrite: bool, inputs=(), suffix: str | None 
         A ``.json`` name (a recording's sidecar), a folder, a dangling link, a missing folder, one of
         the inputs, or an existing file without ``overwrite``.
     """
-    p = Path(path)
-    if p.is_dir():
-        raise ConfigError(f"{key}: expected a file path, received the folder {str(p)!r}")
-    if suffix is not None and p.suffix != suffix:
-        p = p.with_name(p.name + suffix)
-    if p.suffix.lower() == ".json":
-        raise ConfigError(f"{key}: expected a path not ending in .json (a recording's sidecar), received {str(p)!r}")
-    if p.is_dir():
-        raise ConfigError(f"{key}: expected a file path, received the folder {str(p)!r}")
-    if p.is_symlink() and not p.exists():
-        raise ConfigError(f"{key}: {str(p)!r} is a link to a missing file; give the file's own path")
-    if not p.parent.is_dir():
-        raise ConfigError(f"{key}: the folder {str(p.parent)!r} of {str(p)!r} does not exist")
-    target = p.resolve()
-    for other, q in dict(inputs).items():
-        q = Path(q)
-        if q.exists() and target == q.resolve():
-            raise ConfigError(f"{key}: {str(p)!r} is also this command's input {other} = {str(q)!r}; "
-                              f"write the output to another file")
-    if p.exists() and not overwrite:
-        raise ConfigError(f"{key}: {str(p)!r} exists; use --overwrite to replace it")
-    return p
+    from .._io import OutputPathError, check_output_path
+
+    if Path(path).suffix.lower() == ".json":
+        raise ConfigError(f"{key}: expected a path not ending in .json (a recording's sidecar), received {str(path)!r}")
+    if Path(path).is_dir():
+        raise ConfigError(f"{key}: expected a file name, received the folder {str(path)!r}")
+    inputs = dict(inputs)
+    try:
+        return check_output_path(path, overwrite=overwrite, inputs=list(inputs.values()), suffix=suffix, name=key)
+    except OutputPathError as exc:
+        same = [k for k, q in inputs.items() if f"which is the input {str(Path(q))!r}" in str(exc)]
+        raise ConfigError(str(exc) + (f" ({same[0]})" if same else "")) from exc
 
 
 def load_reference(key: str, path, width: int | None = None) -> np.ndarray:
