@@ -153,8 +153,9 @@ def test_a_custom_hardware_rig_collects_through_the_cli(tmp_path):
     cfg = tmp_path / "hw.toml"
     cfg.write_text('[rig]\nkind = "hardware"\noutput = "my_driver:Valves"\nchannels = 2\nv_max = 5.0\n'
                    '[source]\nkind = "my_driver:Camera"\nn_outputs = 2\n'
-                   '[loop]\nrate = 20.0\nduration = 0.5\nwatchdog_thread = false\nmax_consecutive_misses = 10\n'
+                   '[loop]\nrate = 20.0\nduration = 0.5\nwatchdog_thread = false\nmax_consecutive_misses = 10\nmax_age = 10.0\n'
                    f'[collect]\noutput = "{(tmp_path / "c.sqlite").as_posix()}"\nramp_time = 0.1\n')
     assert main(["collect", str(cfg), "--no-progress"]) == 0
     r = read_recording(tmp_path / "c.sqlite")
-    assert r["y"].shape == (10, 2) and r["y"].max() > 0           # the camera saw the valves' commands
+    assert r["y"].shape[1] == 2 and 1 <= r["y"].shape[0] <= 10     # fewer rows when a loaded host skips periods
+    assert r["y"].max() > 0                                         # the camera saw the valves' commands

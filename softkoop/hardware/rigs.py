@@ -113,9 +113,15 @@ class Rig:
 def build_plant(name: str, kwargs: dict | None = None, folder=None):
     """An instance of the plant class ``name`` (see :func:`~softkoop.hardware.plugins.resolve_class`)
     built with ``kwargs``, checked against :class:`softkoop.systems.Plant`."""
+    from .config import MAX_OUTPUTS
+
     cls = resolve_class("rig.plant", name, builtins=builtin_plants(), folder=folder)
     if kwargs is not None and not isinstance(kwargs, dict):
         raise ValueError(f"rig.plant_kwargs: expected a table, received {kwargs!r}")
+    if cls is builtin_plants().get("FirstOrderLag") and "n_channels" in (kwargs or {}):
+        check_int("rig.plant_kwargs.n_channels", kwargs["n_channels"], 1)        # sized before it allocates
+        if kwargs["n_channels"] > MAX_OUTPUTS:
+            raise ValueError(f"rig.plant_kwargs.n_channels: expected at most {MAX_OUTPUTS}, received {kwargs['n_channels']!r}")
     try:
         plant = cls(**(kwargs or {}))
     except Exception as exc:              # a built-in's TypeError or a user class's own error
@@ -126,7 +132,8 @@ def build_plant(name: str, kwargs: dict | None = None, folder=None):
         raise ValueError(str(exc)) from exc
     check_positive(f"rig.plant ({name}).Ts", plant.Ts)
     for attr in ("n_inputs", "n_outputs"):
-        check_int(f"rig.plant ({name}).{attr}", getattr(plant, attr), 1)
+        if check_int(f"rig.plant ({name}).{attr}", getattr(plant, attr), 1) > MAX_OUTPUTS:
+            raise ValueError(f"rig.plant ({name}).{attr}: expected at most {MAX_OUTPUTS}, received {getattr(plant, attr)}")
     return plant
 
 
