@@ -76,6 +76,7 @@ def _toml(d: Path, name: str, text: str) -> str:
 CASES = [
     ("channels 5000", "collect", COLLECT.format(rig="channels = 5000\n", loop=""), "rig.channels: expected an integer in [1, 32]"),
     ("plant n_channels 1e10", "collect", COLLECT.format(rig="plant_kwargs = { n_channels = 10000000000 }\n", loop="").replace("ThreeLinkArm", "FirstOrderLag"), "rig.plant_kwargs.n_channels: expected at most 1000"),
+    ("plant with 700 channels", "collect", COLLECT.format(rig="plant_kwargs = { n_channels = 700 }\n", loop="").replace("ThreeLinkArm", "FirstOrderLag"), "rig: 700 channels and 700 outputs need 2112 recording columns"),
     ("udp without n_outputs", "collect", HW.format(rig="", src=""), "source.n_outputs: a 'udp' source needs"),
     ("n_outputs 1e10", "collect", HW.format(rig="", src="n_outputs = 10000000000\n"), "source.n_outputs: expected an integer in [1, 1000]"),
     ("baud 1e20", "collect", HW.format(rig="baudrate = 100000000000000000000\n", src="n_outputs = 3\n"), "rig.baudrate: expected an integer in [50, 4000000]"),

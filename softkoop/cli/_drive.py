@@ -10,7 +10,10 @@ from ..hardware.config import ConfigError, check_rig_values, check_ticks, loop_s
 from ..hardware.settings import LoopSettings
 from ._common import log
 
-__all__ = ["LoopPlan", "loop_plan", "build", "drive"]
+__all__ = ["LoopPlan", "loop_plan", "build", "drive", "MAX_COLUMNS"]
+
+#: most columns of a recording's table (SQLite's default SQLITE_MAX_COLUMN)
+MAX_COLUMNS = 2000
 
 
 @dataclass(frozen=True)
@@ -63,6 +66,10 @@ def drive(config, plan: LoopPlan, rig, controller, reference, out_path, section,
 
     rate = plan.rate_for(rig)
     n_ticks = check_ticks(plan.duration, rate)
+    m, n = rig.calibration.n_channels, rig.source.n_outputs
+    if 12 + 2 * m + n > MAX_COLUMNS:
+        raise ConfigError(f"rig: {m} channels and {n} outputs need {12 + 2 * m + n} recording columns (12 + 2 x "
+                          f"channels + outputs); a recording holds at most {MAX_COLUMNS} (SQLite's limit)")
     progress = extra.pop("progress", False)
     meta = {"config": config, "calibration": rig.calibration.as_dict(), "rate": rate, **extra}
     try:
