@@ -42,6 +42,7 @@ def ws(tmp_path_factory):
     sk.LinearKoopman(sk.Monomials(degree=1), n_delays=1).fit(trajs).save(d / "m.npz")
     sk.LinearKoopman(sk.Monomials(degree=1)).fit(_trajs(sk.systems.FirstOrderLag(2))).save(d / "m2.npz")
     np.save(d / "ref.npy", np.zeros((40, 6)))
+    np.save(d / "ref2.npy", np.zeros((40, 2)))
     from softkoop.data.files import save_trajectory
 
     save_trajectory(d / "c.csv", trajs)
@@ -77,12 +78,13 @@ CASES = [
     ("channels 5000", "collect", COLLECT.format(rig="channels = 5000\n", loop=""), "rig.channels: expected an integer in [1, 32]"),
     ("plant n_channels 1e10", "collect", COLLECT.format(rig="plant_kwargs = { n_channels = 10000000000 }\n", loop="").replace("ThreeLinkArm", "FirstOrderLag"), "rig.plant_kwargs.n_channels: expected at most 1000"),
     ("plant with 700 channels", "collect", COLLECT.format(rig="plant_kwargs = { n_channels = 700 }\n", loop="").replace("ThreeLinkArm", "FirstOrderLag"), "rig: 700 channels and 700 outputs need 2112 recording columns"),
+    ("collect at 24 Hz from a 20 Hz plant", "collect", COLLECT.format(rig="", loop="rate = 24.0\n"), "loop.rate: sample times disagree by more than 1 %: loop.rate = 24 Hz"),
     ("udp without n_outputs", "collect", HW.format(rig="", src=""), "source.n_outputs: a 'udp' source needs"),
     ("n_outputs 1e10", "collect", HW.format(rig="", src="n_outputs = 10000000000\n"), "source.n_outputs: expected an integer in [1, 1000]"),
     ("baud 1e20", "collect", HW.format(rig="baudrate = 100000000000000000000\n", src="n_outputs = 3\n"), "rig.baudrate: expected an integer in [50, 4000000]"),
     ("udp port 1e11", "collect", HW.format(rig="", src="n_outputs = 3\nport = 99999999999\n"), "source.port: expected an integer in [0, 65535]"),
     ("missing serial port", "collect", HW.format(rig="", src="n_outputs = 3\n"), "rig.port: cannot open the serial port '/dev/ttyNOSUCHPORT0'"),
-    ("duration x rate 1e10", "collect", COLLECT.format(rig="", loop="rate = 1000.0\n").replace("0.5", "1e7"), "loop.duration: expected at most 10000000 ticks"),
+    ("duration x rate 1e10", "collect", COLLECT.format(rig="", loop="").replace("0.5", "1e7"), "loop.duration: expected at most 10000000 ticks"),
     ("nesting 10000", "collect", COLLECT.format(rig="x = " + "[" * 10000 + "]" * 10000 + "\n", loop=""), "nests tables or arrays deeper"),
     ("nesting 40", "collect", COLLECT.format(rig="x = " + "[" * 40 + "]" * 40 + "\n", loop=""), "nested at most 16 deep"),
     ("faults dropout 2", "collect", COLLECT.format(rig="faults = { dropout = 2.0 }\n", loop=""), "rig.faults.dropout: expected a finite number >= 0 and <= 1"),
@@ -92,7 +94,8 @@ CASES = [
     ("run onto its reference", "run", RUN.format(rig="", loop="", run="overwrite = true\n").replace('"r.sqlite"', '"ref.npy"'), "(run.reference)"),
     ("run onto a folder", "run", RUN.format(rig="", loop="", run="").replace('"r.sqlite"', '"adir"'), "expected a file name, received the folder 'adir'"),
     ("run onto a dangling link", "run", RUN.format(rig="", loop="", run="").replace('"r.sqlite"', '"dangling.sqlite"'), "received a dangling symbolic link 'dangling.sqlite'"),
-    ("loop.rate 24 Hz for a 20 Hz model", "run", RUN.format(rig="", loop="rate = 24.0\n", run=""), "loop.rate: sample times disagree by more than 1 %: loop.rate = 24 Hz = 0.0416667 s (24 Hz); the model run.model = 'm.npz' (its Ts_) = 0.05 s (20 Hz); set loop.rate = 20"),
+    ("loop.rate 24 Hz on a 20 Hz plant", "run", RUN.format(rig="", loop="rate = 24.0\n", run=""), "loop.rate: sample times disagree by more than 1 %: loop.rate = 24 Hz = 0.0416667 s (24 Hz); the plant's Ts (ThreeLinkArm) = 0.05 s (20 Hz)"),
+    ("a 24 Hz plant for a 20 Hz model", "run", RUN.format(rig="plant_kwargs = { n_channels = 2, Ts = 0.0416667 }\n", loop="", run="").replace("ThreeLinkArm", "FirstOrderLag").replace('"m.npz"', '"m2.npz"').replace('"ref.npy"', '"ref2.npy"'), "loop.rate: sample times disagree by more than 1 %: the plant's rate 24 Hz (loop.rate not set) = 0.0416667 s (24 Hz); the model run.model = 'm2.npz' (its Ts_) = 0.05 s (20 Hz); set loop.rate = 20"),
     ("K-BMPC on a linear model", "run", RUN.format(rig="", loop="", run='controller = "K-BMPC"\n'), 'set controller = "K-MPC"'),
     ("--figure with an unknown suffix", "run", RUN.format(rig="", loop="", run='figure = "run.gif"\n'), "run.figure: expected a figure path ending in .png"),
     ("fit --degree 0", "fit", ["fit", "c.sqlite", "--degree", "0", "-o", "x.npz"], "--degree: expected an integer in [1, 10], received 0"),

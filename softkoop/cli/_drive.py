@@ -32,11 +32,20 @@ class LoopPlan:
         return dataclasses.replace(self.settings, **defaults) if defaults else self.settings
 
     def rate_for(self, rig) -> float:
-        """The loop rate in Hz: ``loop.rate``, or the simulated plant's ``1 / Ts``."""
+        """The loop rate in Hz: ``loop.rate``, or the simulated plant's ``1 / Ts`` (which a given rate must
+        match within 1 %)."""
+        from ..data.timing import SampleTimeError, common_sample_time
+
         if self.rate is None:
             if rig.plant is None:
                 raise ConfigError("loop.rate: expected a rate in Hz for a hardware rig, received none")
             return 1.0 / rig.plant.Ts
+        if rig.plant is not None and rig.emulator is None:     # a SimRig steps its plant once per tick
+            try:
+                common_sample_time((f"loop.rate = {self.rate:g} Hz", 1.0 / self.rate),
+                                   (f"the plant's Ts ({type(rig.plant).__name__})", rig.plant.Ts))
+            except SampleTimeError as exc:
+                raise ConfigError(f"loop.rate: {exc}; leave loop.rate out on a simulated rig") from exc
         return float(self.rate)
 
 
