@@ -3,11 +3,10 @@ from __future__ import annotations
 
 import hashlib
 import sys
-from pathlib import Path
 
 import numpy as np
 
-from ..hardware.config import ConfigError, check_output
+from ..hardware.config import check_output
 from ._common import EXIT_FAULT, log
 from ._options import add_read_options, bounded_float, bounded_int, read_options
 
@@ -21,7 +20,9 @@ def add_parser(sub) -> None:
     fit = sub.add_parser("fit", help="fit a Koopman model on recordings (.sqlite, .csv, .npz)",
                          description="Fit on the recordings' first part, validate on the last --validation "
                                      "fraction, print a summary, save the model. A fit whose validation "
-                                     "rollout diverged exits 2 and saves nothing unless --allow-diverged.")
+                                     "rollout diverged exits 2 and saves nothing unless --allow-diverged.",
+                         epilog="exit status: 0 saved; 2 the validation rollout diverged (nothing saved); 64 a bad "
+                                "argument or file (named)")
     fit.add_argument("recordings", nargs="+", help="recordings (.sqlite, .csv or .npz)")
     fit.add_argument("--realization", choices=["linear", "bilinear", "nonlinear"], default="linear")
     fit.add_argument("--degree", type=bounded_int("--degree", 1, MAX_DEGREE), default=2,
