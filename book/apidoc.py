@@ -78,6 +78,12 @@ def page(sub: str) -> str:
     return "\n".join(out) + "\n"
 
 
+def write_if_changed(path: Path, text: str) -> None:
+    """Write ``text`` unless ``path`` holds it already (Sphinx then does not re-read the page)."""
+    if not path.exists() or path.read_text() != text:
+        path.write_text(text)
+
+
 def moved_page() -> str:
     """The MyST source of the "What moved" page, from the table the old import paths resolve through."""
     from softkoop._moved import as_markdown_table
@@ -95,7 +101,6 @@ def write_pages(subpackages: tuple[str, ...]) -> list[Path]:
     paths = []
     for name, text in [*((sub, page(sub)) for sub in subpackages), ("moved", moved_page())]:
         path = API / f"{name}.md"
-        if not path.exists() or path.read_text() != text:
-            path.write_text(text)
+        write_if_changed(path, text)
         paths.append(path)
     return paths

@@ -10,7 +10,10 @@ from ..hardware.config import ConfigError, check_rig_values, check_ticks, loop_s
 from ..hardware.settings import LoopSettings
 from ._common import log
 
-__all__ = ["LoopPlan", "loop_plan", "build", "drive"]
+__all__ = ["LoopPlan", "loop_plan", "build", "drive", "MAX_COLUMNS"]
+
+#: most columns of a recording's table (SQLite's default SQLITE_MAX_COLUMN)
+MAX_COLUMNS = 2000
 
 
 @dataclass(frozen=True)
@@ -29,11 +32,20 @@ class LoopPlan:
         return dataclasses.replace(self.settings, **defaults) if defaults else self.settings
 
     def rate_for(self, rig) -> float:
-        """The loop rate in Hz: ``loop.rate``, or the simulated plant's ``1 / Ts``."""
+        """The loop rate in Hz: ``loop.rate``, or the simulated plant's ``1 / Ts`` (which a given rate must
+        match within 1 %)."""
+        from ..data.timing import SampleTimeError, common_sample_time
+
         if self.rate is None:
             if rig.plant is None:
                 raise ConfigError("loop.rate: expected a rate in Hz for a hardware rig, received none")
             return 1.0 / rig.plant.Ts
+        if rig.plant is not None and rig.emulator is None:     # a SimRig steps its plant once per tick
+            try:
+                common_sample_time((f"loop.rate = {self.rate:g} Hz", 1.0 / self.rate),
+                                   (f"the plant's Ts ({type(rig.plant).__name__})", rig.plant.Ts))
+            except SampleTimeError as exc:
+                raise ConfigError(f"loop.rate: {exc}; leave loop.rate out on a simulated rig") from exc
         return float(self.rate)
 
 
@@ -63,6 +75,10 @@ def drive(config, plan: LoopPlan, rig, controller, reference, out_path, section,
 
     rate = plan.rate_for(rig)
     n_ticks = check_ticks(plan.duration, rate)
+    m, n = rig.calibration.n_channels, rig.source.n_outputs
+    if 12 + 2 * m + n > MAX_COLUMNS:
+        raise ConfigError(f"rig: {m} channels and {n} outputs need {12 + 2 * m + n} recording columns (12 + 2 x "
+                          f"channels + outputs); a recording holds at most {MAX_COLUMNS} (SQLite's limit)")
     progress = extra.pop("progress", False)
     meta = {"config": config, "calibration": rig.calibration.as_dict(), "rate": rate, **extra}
     try:
@@ -74,13 +90,13 @@ def drive(config, plan: LoopPlan, rig, controller, reference, out_path, section,
                           f"disagrees with the model by more than 1 %: {exc}") from exc
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{section}: {exc}") from exc
-    rec = Recorder(out_path, rig.calibration.n_channels, rig.source.n_outputs, meta, overwrite=True)
-    loop.recorder = rec
-    try:
-        with loop:
+    with loop:                           # the devices answer first: a port that cannot be opened costs no file
+        rec = Recorder(out_path, rig.calibration.n_channels, rig.source.n_outputs, meta, overwrite=True)
+        loop.recorder = rec
+        try:
             report = loop.run(n_ticks=n_ticks, progress=progress)
-    finally:
-        rec.close()
+        finally:
+            rec.close()
     log.info("%s: %d ticks, %d deadline misses, faults %s -> %s", report.status.value, report.ticks,
              report.deadline_misses, dict(report.faults), out_path)
     return report
@@ -125,7 +141,7 @@ def command(args, fn) -> int:
     config: dict = {}
     try:
         config = load_config(args.config)
-        for assignment in args.set:
+        for assignment in args.set:          # --set first: the explicit options below win over it
             set_key(config, assignment)
         if args.seed is not None:
             if args.seed < 0:
