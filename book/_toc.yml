@@ -42,3 +42,4 @@ parts:
           - file: api/systems
           - file: api/hardware
           - file: api/analysis
+          - file: api/report

@@ -4,7 +4,7 @@ Each page shows the subpackage's docstring, a summary table of its public names 
 every public class (with its methods) and function once, under the name users import it by
 (``softkoop.koopman.LinearKoopman``). Modules listed in ``__all__`` (``softkoop.fluid.designs``,
 ``softkoop.analysis.characterization`` ...) and other public modules that add objects (e.g.
-``softkoop.analysis.tables``) get a section with the objects they add. The pages are
+``softkoop.report.tables``) get a section with the objects they add. The pages are
 build outputs (``make clean`` removes them); ``book/api/index.md`` is written by hand.
 """
 from __future__ import annotations

@@ -344,7 +344,7 @@ def main() -> int:
     sys.path.insert(0, str(BOOK))
     import softkoop
     from apidoc import write_pages
-    from softkoop.analysis.results import scorecard_markdown
+    from softkoop.report.scorecard import scorecard_markdown
 
     write_pages(softkoop._SUBPACKAGES)
     (BOOK / "thesis_index.md").write_text(thesis_index_page())

@@ -15,7 +15,8 @@ The folders spell the pipeline::
 ``fluid``      physics-based statics of FREE actuators (Ch. 2)
 ``systems``    simulated plants: the 3-link arm and the MuJoCo soft arm
 ``hardware``   pressure outputs, pose sources, the fixed-rate loop, safety, recording, emulators
-``analysis``   metrics, the scoring protocol, characterization and the results scorecard
+``analysis``   metrics, the scoring protocol, characterization, the thesis's claims and their verdicts
+``report``     presentation: the book's tables, plots, interactive figures and the scorecard page
 =============  ==========================================================================
 
 The estimators and the data type are re-exported here; every subpackage is reachable as an attribute
@@ -41,7 +42,8 @@ from .koopman.lifting import Monomials, svd_reduce
 __doc__ += _thesis_index.as_rst_table()
 __version__ = "0.2.0"
 
-_SUBPACKAGES = ("data", "koopman", "mpc", "loads", "baselines", "fluid", "systems", "hardware", "analysis")
+_SUBPACKAGES = ("data", "koopman", "mpc", "loads", "baselines", "fluid", "systems", "hardware", "analysis",
+                "report")
 
 # Module paths of the 0.1 layout, kept one release as deprecated attributes (``sk.lifting`` ...).
 _MOVED = {

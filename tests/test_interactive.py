@@ -1,12 +1,12 @@
-"""softkoop.analysis.interactive and .explorers: kernel-free figures with precomputed frames."""
+"""softkoop.report.interactive and .explorers: kernel-free figures with precomputed frames."""
 import json
 
 import numpy as np
 import plotly.graph_objects as go
 import pytest
 
-from softkoop.analysis import interactive as ia
-from softkoop.analysis.explorers import lasso_slider, path_picker, rollout_picker, zonotope_explorer
+from softkoop.report import interactive as ia
+from softkoop.report.explorers import lasso_slider, path_picker, rollout_picker, zonotope_explorer
 
 
 @pytest.fixture(autouse=True)

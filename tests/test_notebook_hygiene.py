@@ -82,7 +82,7 @@ def test_notebook_builds_no_markdown_table(nb):
         for node in ast.walk(tree):
             if isinstance(node, ast.Constant) and isinstance(node.value, str) and "|---" in node.value:
                 bad.append(i)
-    assert not bad, f"{nb.name}: cells {sorted(set(bad))} build a Markdown table by hand; use softkoop.analysis.tables"
+    assert not bad, f"{nb.name}: cells {sorted(set(bad))} build a Markdown table by hand; use softkoop.report.tables"
 
 
 def test_rule_catches_a_long_helper_and_spares_plotting(tmp_path):

@@ -1,4 +1,4 @@
-"""softkoop.analysis.plotting: the book's one matplotlib style."""
+"""softkoop.report.plotting: the book's one matplotlib style."""
 import matplotlib
 
 matplotlib.use("Agg")
@@ -8,7 +8,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from softkoop.analysis.plotting import BOOK_STYLE, MAX_WIDTH_IN, book_style, mark_lines, plot_channels  # noqa: E402
+from softkoop.report.plotting import BOOK_STYLE, MAX_WIDTH_IN, book_style, mark_lines, plot_channels  # noqa: E402
 
 
 def test_text_is_readable_at_the_book_width():

@@ -5,23 +5,32 @@ import re
 import numpy as np
 import pytest
 
-from softkoop.analysis.results import (ResultRow, is_far, is_identity, read_results, scorecard_markdown,
-                                       write_results)
+from softkoop.analysis.claims import Claim
+from softkoop.analysis.results import ResultRow, is_far, is_identity, read_results, write_results
+from softkoop.report.scorecard import scorecard_markdown
+
+CLAIMS = {"a": Claim("q", "Table 1", "thesis text", "about", 1.0),
+          "table3.1-x": Claim("q", "Table 3.1", "thesis text", "is", 10, by_construction="a count"),
+          "sec3.3-claim": Claim("halves the error", "Sec. 3.3.4", "thesis text", "more than", 2.0),
+          "ok": Claim("about 2 m", "Sec. x", "thesis code", "about", 2.0),
+          "table3.1-linear-rho1": Claim("Table 3.1", "Table 3.1", "thesis text", "is", 10, by_construction="a count"),
+          "fig3.4-gain": Claim("improves", "Fig. 3.4", "thesis text", "more than", 1.0, randomized=True)}
 
 
 def test_write_read_roundtrip(tmp_path):
     p = write_results("chx", [ResultRow("a", "claim (3.1)", 1.0, np.float64(2.0), "m", False),
                               {"id": "b", "description": "d", "thesis": "text", "ours": 3, "unit": "",
-                               "holds": None}], tmp_path)
+                               "holds": None}], tmp_path, claims=CLAIMS)
     rows = read_results(p)
     assert [r["id"] for r in rows] == ["a", "b"]
     assert rows[0]["ours"] == 2.0 and isinstance(rows[0]["ours"], float)
-    assert "section" not in rows[0] and "kind" not in rows[0]         # files stay as before
+    assert "section" not in rows[0] and "kind" not in rows[0] and "quote" not in rows[1]
+    assert rows[0]["holds"] is False and rows[0]["test"].startswith("within ±25 % of 1")
 
 
 def test_optional_section_and_kind_roundtrip(tmp_path):
     p = write_results("chx", [ResultRow("table3.1-x", "basis count", 10, 10, "", True, section="table-3-1",
-                                        kind="identity")], tmp_path)
+                                        kind="identity")], tmp_path, claims=CLAIMS)
     row = read_results(p)[0]
     assert row["section"] == "table-3-1" and row["kind"] == "identity"
 
@@ -34,7 +43,7 @@ def test_old_files_without_optional_keys_read(tmp_path):
 
 def test_bad_rows(tmp_path):
     with pytest.raises(ValueError, match="duplicates"):
-        write_results("c", [ResultRow("a", "", 1, 1, "", True)] * 2, tmp_path)
+        write_results("c", [ResultRow("a", "", 1, 1, "", True)] * 2, tmp_path, claims=CLAIMS)
     with pytest.raises(ValueError, match="missing"):
         write_results("c", [{"id": "a"}], tmp_path)
     with pytest.raises(TypeError, match="holds"):
@@ -63,21 +72,23 @@ def two_chapters(tmp_path):
     a = write_results("ch3_3_soft_arm", [
         ResultRow("table3.3-sim-nn", "Table 3.3: mean NRMSE of the neural net", 4.5, 14.1, "%", None),
         ResultRow("sec3.3-claim", "Koopman beats the baselines", "halves the error", "ties NLARX", "", False),
-        ResultRow("ok", "a claim that holds", 2.0, 2.1, "m", True, section="sec-x")], tmp_path)
+        ResultRow("ok", "a claim that holds", 2.0, 2.1, "m", True, section="sec-x")], tmp_path, claims=CLAIMS)
     b = write_results("ch3_2_three_link", [
         ResultRow("table3.1-linear-rho1", "Table 3.1 basis count", 10, 10, "", True),
-        ResultRow("fig3.4-gain", "gain", "improves", 7.0, "ratio", True)], tmp_path)
+        ResultRow("fig3.4-gain", "gain", "improves", 7.0, "ratio", True)], tmp_path, claims=CLAIMS)
     return [a, b]
 
 
 def test_scorecard_groups_by_chapter_title_and_counts_identities_apart(two_chapters):
     md = scorecard_markdown(two_chapters, titles={"ch3_3_soft_arm": "3.3 Soft arm", "ch3_2_three_link": "3.2 Arm"})
     assert "## 3.3 Soft arm" in md and "## 3.2 Arm" in md and "## ch3_3" not in md
-    assert "**2 of 3 judged claims hold, 1 do not.**" in md
+    assert "**2 of 3 judged claims hold, 1 do not; 1 rows agree by construction (not counted).**" in md
+    assert "1 judged randomized claims still rest on one seed. 1 thesis values come from the thesis's code" in md
     assert "1 further values were measured without a claim to judge; 1 of them differ" in md
-    assert "1 of 1 structural identities match" in md
-    assert md.count('<table class="sk-table') == 1 + 2 + 1        # summary, chapter tables, identities
-    assert "ours / thesis" in md and "3.1" in md and "⚠ 3.13× the thesis" in md and "✘ does not hold" in md
+    # rule, summary; 3.3: judged + values; 3.2: judged + by construction
+    assert md.count('<table class="sk-table') == 2 + 2 + 2
+    assert "“halves the error” (thesis text, Sec. 3.3.4)" in md and "more than: &gt; 2" in md
+    assert "1 seed (needs 3)" in md and "⚠ 3.13× the thesis" in md and "✘ does not hold" in md
 
 
 def test_scorecard_links_each_row_to_its_section(two_chapters):

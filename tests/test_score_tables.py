@@ -1,10 +1,10 @@
-"""softkoop.analysis.score_tables: chapter tables on the one results-table helper."""
+"""softkoop.report.score_tables: chapter tables on the one results-table helper."""
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from softkoop.analysis.score_tables import grid_table, nrmse_table
+from softkoop.report.score_tables import grid_table, nrmse_table
 
 
 def _score(nrmse, failure="", fit_time=1.0):

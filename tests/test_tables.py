@@ -1,11 +1,11 @@
-"""softkoop.analysis.tables: the one results-table helper of the notebooks and the book."""
+"""softkoop.report.tables: the one results-table helper of the notebooks and the book."""
 import re
 
 import numpy as np
 import pytest
 
 from softkoop.analysis.results import ResultRow
-from softkoop.analysis.tables import (Cell, Column, claims_table, format_value, ratio, results_table,
+from softkoop.report.tables import (Cell, Column, claims_table, format_value, ratio, results_table,
                                       verdict_cell)
 
 

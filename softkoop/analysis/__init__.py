@@ -1,27 +1,37 @@
-"""Stage 5 of the pipeline: scoring models and controllers against data and against the thesis.
+"""Stage 5 of the pipeline, the science of scoring: models and controllers against data and against the thesis.
 
 =========================  ======================================================================
 :mod:`.metrics`            RMSE, NRMSE (3.67-3.68), mean Euclidean error (4.18), normalized error
 :mod:`.evaluation`         one scoring protocol for Koopman models and baselines
 :mod:`.characterization`   repeated-sinusoid experiments and per-window errors (Table 4.1)
 :mod:`.repeatability`      period-to-period scatter of a periodic response (Fig. 4.4)
-:mod:`.results`            result rows with the thesis value beside ours, and the scorecard
-:mod:`.tables`             the one results-table helper (:func:`results_table`, :func:`claims_table`)
-:mod:`.score_tables`       NRMSE and model x condition tables on the one table helper
 :mod:`.tracking`           short-horizon prediction errors, settling times (Ch. 5)
-:mod:`.plotting`           the book's matplotlib style (:func:`use_book_style`), channel plots
-:mod:`.interactive`        kernel-free plotly figures (precomputed frames, plotly.js once a page)
-:mod:`.explorers`          the book's interactive figures (zonotope, rollouts, paths, LASSO)
+:mod:`.claims`             the thesis's claims as data and the one rule that makes each a test
+:mod:`.results`            result rows beside the thesis's values; every verdict from its claim's test
 =========================  ======================================================================
-"""
-from . import characterization, evaluation, metrics, repeatability, results
-from . import explorers, interactive, plotting, score_tables, tables, tracking
-from .evaluation import ModelScore, Score, compare_models, score_models
-from .plotting import use_book_style
-from .results import ResultRow, read_results, write_results
-from .tables import Cell, Column, claims_table, results_table
 
-__all__ = ["characterization", "evaluation", "metrics", "repeatability", "results", "tables", "score_tables",
-           "tracking", "plotting", "interactive", "explorers", "ModelScore",
-           "compare_models", "score_models", "Score", "ResultRow", "read_results", "write_results",
-           "results_table", "claims_table", "Column", "Cell", "use_book_style"]
+Presentation (tables, plots, interactive figures, the scorecard page) lives in :mod:`softkoop.report`;
+the old names here (``softkoop.analysis.tables``, ``.plotting``, ``.score_tables``, ``.interactive``,
+``.explorers``, ``use_book_style``, ``results_table``, ...) still work and warn.
+"""
+import importlib
+import warnings
+
+from . import characterization, claims, evaluation, metrics, repeatability, results, tracking
+from ._moved import MOVED_NAMES
+from .evaluation import ModelScore, Score, compare_models, score_models
+from .results import ResultRow, check_rows, read_results, write_results
+
+__all__ = ["characterization", "claims", "evaluation", "metrics", "repeatability", "results", "tracking",
+           "ModelScore", "compare_models", "score_models", "Score", "ResultRow", "read_results", "write_results",
+           "check_rows"]
+
+
+def __getattr__(name: str):
+    if name in MOVED_NAMES:
+        new = MOVED_NAMES[name]
+        warnings.warn(f"softkoop.analysis.{name} moved to {new}; import it from there", DeprecationWarning,
+                      stacklevel=2)
+        mod = importlib.import_module(new)
+        return getattr(mod, name)
+    raise AttributeError(f"module 'softkoop.analysis' has no attribute {name!r}")
