@@ -54,3 +54,25 @@ def test_settle_time():
     assert settle_time(t, np.r_[np.ones(9), 0.0], 1.0, 0.025) == np.inf
     with pytest.raises(ValueError, match="x: expected shape"):
         settle_time(t, x[:5], 1.0, 0.1)
+
+
+class _Recorder:
+    """Records the first output of each prediction: the window start, whatever the model's delays."""
+
+    def __init__(self, n_delays):
+        self.n_delays, self.starts = n_delays, []
+
+    def simulate(self, y0, u, history=None):
+        self.starts.append(float(y0[0]))
+        assert (history is None) == (self.n_delays == 0)
+        return np.tile(y0, (len(u), 1))
+
+
+def test_every_model_scored_on_the_same_windows_given_one_history():
+    tr = Trajectory(np.arange(40) * 0.05, np.column_stack([np.arange(40.0), np.zeros(40)]), np.zeros((40, 1)))
+    plain, delayed = _Recorder(0), _Recorder(3)
+    tip_error(plain, tr, 5, history=3)
+    tip_error(delayed, tr, 5, history=3)
+    assert plain.starts == delayed.starts and plain.starts[0] == 3.0
+    with pytest.raises(ValueError, match="history: expected at least the model's 3 delays, received 1"):
+        tip_error(_Recorder(3), tr, 5, history=1)

@@ -18,10 +18,10 @@ __all__ = ["tip_error", "settle_time"]
 
 
 def tip_error(model: Any, traj: Trajectory, horizon: int = 10, *, stride: int = 5,
-              columns: Sequence[int] | None = None, **simulate_kwargs: Any) -> float:
+              columns: Sequence[int] | None = None, history: int | None = None, **simulate_kwargs: Any) -> float:
     """Mean Euclidean error of ``horizon``-step predictions from recorded states of ``traj``.
 
-    From every ``stride``-th sample ``s`` (with ``s + horizon`` inside the trajectory) the model is
+    From every ``stride``-th sample ``s >= history`` (with ``s + horizon`` inside the trajectory) the model is
     simulated freely for ``horizon`` steps under the recorded inputs ``u[s:s + horizon]``; the
     error is ``|y_hat[s + horizon] - y[s + horizon]|`` over ``columns``.
 
@@ -37,6 +37,10 @@ def tip_error(model: Any, traj: Trajectory, horizon: int = 10, *, stride: int = 
         Samples between prediction starts.
     columns : sequence of int, optional
         Output columns compared (default all; the tip of the 3-link arm is ``[4, 5]``).
+    history : int, optional
+        Past samples before the first prediction start. Pass the same value for every model compared
+        (e.g. :func:`~softkoop.analysis.evaluation.history_length` of all of them) so that every model is
+        scored on the same windows; default: what ``model`` itself needs (its ``n_delays``).
     **simulate_kwargs
         Passed to ``model.simulate``.
 
@@ -53,9 +57,12 @@ def tip_error(model: Any, traj: Trajectory, horizon: int = 10, *, stride: int = 
     cols = np.arange(traj.y.shape[1]) if columns is None else np.asarray(columns, dtype=int).ravel()
     if cols.size == 0 or cols.min() < 0 or cols.max() >= traj.y.shape[1]:
         raise ValueError(f"columns: expected indices in 0..{traj.y.shape[1] - 1}, received {cols.tolist()}")
-    starts = range(d, len(traj) - H, stride)
+    h = d if history is None else check_int("history", history, 0)
+    if h < d:
+        raise ValueError(f"history: expected at least the model's {d} delays, received {h}")
+    starts = range(h, len(traj) - H, stride)
     if len(starts) == 0:
-        raise ValueError(f"traj: expected more than {d + H} samples for horizon {H}, received {len(traj)}")
+        raise ValueError(f"traj: expected more than {h + H} samples for horizon {H}, received {len(traj)}")
     errors = []
     for s in starts:
         hist = (traj.y[s - d:s], traj.u[s - d:s]) if d else None
