@@ -155,3 +155,29 @@ def test_history_covers_what_a_state_space_model_needs_to_observe_its_state():
     train, val = _oscillator(3, 200, 0), _oscillator(2, 60, 1)
     s = compare_models({"ss": SubspaceModel(order=3, block_rows=5)}, train, val, progress=False)[0]
     assert s.history == 2                                            # ceil(3 / 1) - 1
+
+
+def test_one_score_type_for_scoring_fitting_and_seeds():
+    import dataclasses
+
+    from softkoop.analysis.evaluation import Score, mean_over_seeds
+
+    train, val = _linear_data(3, 200, 0), _linear_data(2, 100, 1)
+    fitted = compare_models({"koop": sk.LinearKoopman(sk.Monomials(1), n_delays=1)}, train, val, progress=False)[0]
+    scored = score_models({"koop": fitted.model}, val, y_range=output_range(train + val), history=fitted.history)[0]
+    assert type(fitted) is type(scored) is Score
+    assert fitted.fit_time >= 0 and fitted.model is not None and scored.model is None
+    # score_models' predictions carry the same given history as compare_models': one meaning of the field
+    assert scored.predictions[0].shape == val[0].y.shape
+    np.testing.assert_array_equal(scored.predictions[0], fitted.predictions[0])
+    with pytest.raises(TypeError):
+        Score("positional", "", 1)                      # keyword-only: no rows built from positions
+    twin = dataclasses.replace(scored, error=2 * scored.error, nrmse=2 * scored.nrmse)
+    m = mean_over_seeds("koop (mean of 2 seeds)", [scored, twin], [0, 1])
+    assert m.error == pytest.approx(1.5 * scored.error) and m.seeds == (0, 1) and m.history == scored.history
+    np.testing.assert_allclose(m.nrmse, 1.5 * scored.nrmse)
+    with pytest.raises(ValueError, match="expected one score per seed"):
+        mean_over_seeds("x", [scored], [0, 1])
+    import softkoop.analysis.evaluation as ev
+    with pytest.warns(DeprecationWarning, match="ModelScore is merged into Score"):
+        assert ev.ModelScore is Score

@@ -19,15 +19,17 @@ import warnings
 
 from . import characterization, claims, evaluation, metrics, repeatability, results, tracking
 from ._moved import MOVED_NAMES
-from .evaluation import ModelScore, Score, compare_models, score_models
+from .evaluation import Score, compare_models, mean_over_seeds, score_models
 from .results import ResultRow, check_rows, read_results, write_results
 
 __all__ = ["characterization", "claims", "evaluation", "metrics", "repeatability", "results", "tracking",
-           "ModelScore", "compare_models", "score_models", "Score", "ResultRow", "read_results", "write_results",
+           "compare_models", "score_models", "mean_over_seeds", "Score", "ResultRow", "read_results", "write_results",
            "check_rows"]
 
 
 def __getattr__(name: str):
+    if name == "ModelScore":
+        return getattr(evaluation, name)           # merged into Score; warns
     if name in MOVED_NAMES:
         new = MOVED_NAMES[name]
         warnings.warn(f"softkoop.analysis.{name} moved to {new}; import it from there", DeprecationWarning,

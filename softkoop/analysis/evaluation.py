@@ -18,11 +18,14 @@ The rules, applied identically to every compared model:
 Lifted Koopman models can be scored in both rollout modes, labelled: :func:`rollout_modes` turns a
 model into ``"<name>, lifted"`` and ``"<name>, re-lifted"`` (``simulate(..., relift=True)``)
 candidates. :func:`score_models` returns one frozen :class:`Score` per candidate (``Score.row()`` is a
-flat table row); :func:`compare_models` fits and scores in one call (the chapters' entry point);
+flat table row); :func:`compare_models` fits and scores in one call (the chapters' entry point) and
+returns the same :class:`Score`, with the fitted model, its fit time and the normalized error filled in;
+:func:`mean_over_seeds` summarises one model's scores over seeds;
 :func:`softkoop.baselines.score_over_seeds` scores a randomly initialized model over several seeds.
 """
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import logging
 import time
@@ -36,7 +39,7 @@ from .._validation import check_int
 from ..data.trajectory import Trajectory, as_trajectories
 from .metrics import mean_euclidean_error, nrmse, nrmse_summary, output_range
 
-__all__ = ["Candidate", "Window", "Score", "ModelScore", "history_length", "rollout_modes", "windows", "rollout",
+__all__ = ["Candidate", "Window", "Score", "mean_over_seeds", "history_length", "rollout_modes", "windows", "rollout",
            "score", "score_models", "compare_models", "zero_response_error"]
 
 log = logging.getLogger(__name__)
@@ -72,19 +75,20 @@ class Window:
     length: int
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Score:
-    """Fair-protocol score of one candidate.
+    """Fair-protocol score of one model (one rollout mode), from :func:`score_models` or :func:`compare_models`.
 
     Attributes
     ----------
     name, mode : str
+        Label, and the rollout mode (``"lifted"``, ``"re-lifted"`` or ``""``).
     history : int
         Past samples every model was given (``h``).
     n_windows : int
     error : float
         Mean Euclidean prediction error (4.18) over every predicted sample of every window, in output
-        units; ``inf`` if a rollout diverged.
+        units; ``inf`` if a rollout diverged or the fit failed.
     window_errors : ndarray, shape (n_windows,)
         The same per window.
     nrmse : ndarray, shape (n,)
@@ -93,20 +97,41 @@ class Score:
         Mean and sample standard deviation (``ddof = 1``) of ``nrmse`` over the outputs (Table 3.3).
     diverged : bool
     predictions : list of ndarray
-        ``(length + 1, n)`` rollout of each window, row 0 the measured start sample.
+        One ``(history + length + 1, n)`` array per window: the ``history`` given samples and the start
+        sample (measured), then the predicted ones (for :func:`compare_models`, whose windows are whole
+        validation trials, each array lines up with its trial).
+    model : fitted estimator or None
+        The model scored (:func:`compare_models`; ``None`` when its fit failed or for a summary over seeds).
+    n_basis : int or None
+        ``model.n_basis_`` when the model has one (dim psi of Table 3.1).
+    normalized_error : float
+        ``error`` over that of the zero response on the same samples (:func:`zero_response_error`); NaN
+        when not computed.
+    fit_time : float or None
+        Seconds spent in ``fit`` (:func:`compare_models`).
+    failure : str
+        Why fitting failed, or "".
+    seeds : tuple of int
+        The seeds a summary score (:func:`mean_over_seeds`) averages; ``()`` for one fit.
     """
 
     name: str
-    mode: str
-    history: int
-    n_windows: int
-    error: float
-    window_errors: np.ndarray = field(repr=False)
-    nrmse: np.ndarray
-    nrmse_mean: float
-    nrmse_std: float
-    diverged: bool
+    mode: str = ""
+    history: int = 0
+    n_windows: int = 0
+    error: float = float("inf")
+    window_errors: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+    nrmse: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    nrmse_mean: float = float("nan")
+    nrmse_std: float = float("nan")
+    diverged: bool = False
     predictions: list = field(repr=False, default_factory=list)
+    model: Any = field(repr=False, default=None)
+    n_basis: int | None = None
+    normalized_error: float = float("nan")
+    fit_time: float | None = None
+    failure: str = ""
+    seeds: tuple = ()
 
     def row(self) -> dict:
         """Flat table row: name, mode, history, windows, error, NRMSE per output, mean, std."""
@@ -115,6 +140,26 @@ class Score:
         out.update({f"nrmse_y{j + 1}": float(v) for j, v in enumerate(self.nrmse)})
         out.update({"nrmse_mean": self.nrmse_mean, "nrmse_std": self.nrmse_std, "diverged": self.diverged})
         return out
+
+
+def mean_over_seeds(name: str, scores: Sequence[Score], seeds: Sequence[int]) -> Score:
+    """One :class:`Score` summarising ``scores`` of the same model over ``seeds`` (same protocol each).
+
+    ``error``, ``nrmse`` (per output), ``nrmse_mean`` and ``nrmse_std`` are the means over the seeds;
+    ``diverged`` when any seed diverged. Raises ``ValueError`` when the scores differ in history or windows.
+    """
+    scores = list(scores)
+    if not scores or len(scores) != len(seeds):
+        raise ValueError(f"scores: expected one score per seed ({len(seeds)}), received {len(scores)}")
+    if len({(s.history, s.n_windows) for s in scores}) != 1:
+        raise ValueError("scores: expected the same history and windows for every seed, received "
+                         f"{sorted({(s.history, s.n_windows) for s in scores})}")
+    return Score(name=name, history=scores[0].history, n_windows=scores[0].n_windows,
+                 error=float(np.mean([s.error for s in scores])),
+                 nrmse=np.mean([s.nrmse for s in scores], axis=0),
+                 nrmse_mean=float(np.mean([s.nrmse_mean for s in scores])),
+                 nrmse_std=float(np.mean([s.nrmse_std for s in scores])),
+                 diverged=any(s.diverged for s in scores), seeds=tuple(int(x) for x in seeds))
 
 
 def _n_delays(model: Any) -> int:
@@ -250,7 +295,7 @@ def score(candidate: Candidate, trials: Sequence[Trajectory], wins: Sequence[Win
         y = tr.y[w.start:w.start + w.length + 1]
         if p.shape != y.shape:
             raise ValueError(f"{candidate.name}: expected a rollout of shape {y.shape}, received {p.shape}")
-        preds.append(p)
+        preds.append(np.vstack([tr.y[w.start - history:w.start], p]))
         ok = np.all(np.isfinite(p[1:]))
         errs.append(mean_euclidean_error(y[1:], p[1:]) if ok else np.inf)
         Ys.append(y[1:])
@@ -261,8 +306,8 @@ def score(candidate: Candidate, trials: Sequence[Trajectory], wins: Sequence[Win
     per = np.full(Y.shape[1], np.inf) if diverged else nrmse(Y, P, y_range=y_range)
     mean, sd = nrmse_summary(per) if per.size > 1 else (float(per[0]), float("nan"))
     err = np.inf if diverged else mean_euclidean_error(Y, P)
-    return Score(candidate.name, candidate.mode, int(history), len(wins), float(err), errs, per, mean, sd,
-                 diverged, preds)
+    return Score(name=candidate.name, mode=candidate.mode, history=int(history), n_windows=len(wins), error=float(err),
+                 window_errors=errs, nrmse=per, nrmse_mean=mean, nrmse_std=sd, diverged=diverged, predictions=preds)
 
 
 def score_models(models: Mapping[str, Any], trials: Trajectory | Sequence[Trajectory], *, y_range: Any,
@@ -303,57 +348,10 @@ def zero_response_error(val: Sequence[Trajectory], reference: np.ndarray) -> flo
     return mean_euclidean_error(Y, np.broadcast_to(reference, Y.shape))
 
 
-@dataclass(frozen=True)
-class ModelScore:
-    """Fit-and-score result of :func:`compare_models` for one model (or rollout mode).
-
-    Attributes
-    ----------
-    name : str
-    model : the fitted estimator (None when fitting failed)
-    n_basis : int or None
-        ``model.n_basis_`` when the model has one (dim psi of Table 3.1).
-    error : float
-        Mean Euclidean error over the predicted validation samples (output units); ``inf`` if diverged.
-    normalized_error : float
-        ``error`` over that of the zero response on the same samples (:func:`zero_response_error`).
-    nrmse : ndarray, shape (n,)
-        NRMSE (3.68) per output in percent, range over all trials (training and validation).
-    diverged : bool
-    fit_time : float
-        Seconds spent in ``fit``.
-    predictions : list of ndarray
-        One ``(T, n)`` array per validation trial: rows ``0..h`` measured (the given history and start
-        sample), later rows predicted.
-    failure : str
-        Why fitting failed, or "".
-    nrmse_std : float
-        Sample standard deviation (``ddof = 1``) of ``nrmse`` over the outputs.
-    history : int
-        Past samples every model was given.
-    mode : str
-        Rollout mode (``"lifted"``, ``"re-lifted"`` or ``""``).
-    """
-
-    name: str
-    model: Any
-    n_basis: int | None
-    error: float
-    normalized_error: float
-    nrmse: np.ndarray
-    diverged: bool
-    fit_time: float
-    predictions: list = field(repr=False)
-    failure: str = ""
-    nrmse_std: float = float("nan")
-    history: int = 0
-    mode: str = ""
-
-
 def compare_models(models: Mapping[str, Any], train: Trajectory | Sequence[Trajectory],
                    val: Trajectory | Sequence[Trajectory], *, zero_reference: np.ndarray | None = None,
                    history: int | None = None, y_range: Any = None, both_modes: bool = False,
-                   progress: bool = True) -> list[ModelScore]:
+                   progress: bool = True) -> list[Score]:
     """Fit every estimator in ``models`` on ``train`` and score it on ``val`` under the one protocol.
 
     Each validation trial is one window: every model gets its first ``h`` samples as history and is
@@ -395,13 +393,22 @@ def compare_models(models: Mapping[str, Any], train: Trajectory | Sequence[Traje
         except (ValueError, FloatingPointError, np.linalg.LinAlgError) as exc:
             log.warning("%s: fit failed: %s", name, exc)
             n = train[0].n_outputs
-            out.append(ModelScore(name, None, None, np.inf, np.inf, np.full(n, np.inf), True,
-                                  time.perf_counter() - t0, [], str(exc), history=h))
+            out.append(Score(name=name, history=h, n_windows=len(wins), nrmse=np.full(n, np.inf), diverged=True,
+                             normalized_error=np.inf, fit_time=time.perf_counter() - t0, failure=str(exc)))
             continue
         fit_time = time.perf_counter() - t0
         for c in _candidates({name: (est, kw)}, both_modes):
             s = score(c, val, wins, history=h, y_range=y_range)
-            preds = [np.vstack([val[w.trial].y[:w.start], p]) for w, p in zip(wins, s.predictions)]
-            out.append(ModelScore(c.name, est, getattr(est, "n_basis_", None), s.error, s.error / zero, s.nrmse,
-                                  s.diverged, fit_time, preds, "", s.nrmse_std, h, c.mode))
+            out.append(dataclasses.replace(s, model=est, n_basis=getattr(est, "n_basis_", None),
+                                           normalized_error=s.error / zero, fit_time=fit_time))
     return out
+
+
+def __getattr__(name: str) -> Any:
+    if name == "ModelScore":           # merged into Score (one score type)
+        import warnings
+
+        warnings.warn("softkoop.analysis.evaluation.ModelScore is merged into Score; use Score",
+                      DeprecationWarning, stacklevel=2)
+        return Score
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -110,8 +110,8 @@ def fit_recordings(paths, realization: str, degree: int, delays: int, *, lam: fl
 
     Returns
     -------
-    model, ModelScore, dict
-        The fitted model, its :class:`~softkoop.analysis.evaluation.ModelScore` and a summary.
+    model, Score, dict
+        The fitted model, its :class:`~softkoop.analysis.evaluation.Score` and a summary.
     """
     from ..analysis.evaluation import compare_models
 
@@ -163,7 +163,7 @@ def plot_rollouts(trials, scores, path, Ts: float | None = None) -> Path:
 
     first = scores[0]
     w = windows(trials, first.history)[0]               # the windows score_models used, by default
-    y = trials[w.trial].y[w.start:w.start + w.length + 1]
+    y = trials[w.trial].y[w.start - first.history:w.start + w.length + 1]   # Score.predictions: history first
     n, L = y.shape[1], y.shape[0]
     fig, axes = plt.subplots(n, 1, figsize=(8, 1.8 * n + 0.6), sharex=True, squeeze=False)
     t = np.arange(L) * (1.0 if Ts is None else Ts)

@@ -28,7 +28,7 @@ def nrmse_table(scores: Mapping[str, Any], n_outputs: int, *, thesis: Mapping[st
 
     Parameters
     ----------
-    scores : mapping ``name -> ModelScore``
+    scores : mapping ``name -> Score``
         From :func:`softkoop.analysis.evaluation.compare_models`.
     n_outputs : int
         Outputs shown (``y_1 .. y_n``).
