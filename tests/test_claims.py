@@ -58,6 +58,7 @@ def test_the_rule_at_its_edges():
     assert judge(c("between", (2, 5)), 2.0) and not judge(c("between", (2, 5)), 1.99)
     assert judge(c("nearly equal", 1.0), 1.09) and not judge(c("nearly equal", 1.0), 1.33)
     assert judge(c("is", "yes"), "Yes") and not judge(c("is", "yes"), "no")
+    assert judge(c("is", 5), 5.0) and not judge(c("is", 5), 3)            # a median of counts is a float
     assert judge(c("about", 2.1), "fit failed") is False and judge(c("about", 2.1), None) is None
     rank = c("ranking", (("a",), ("b", "c")))
     assert judge(rank, {"a": 1.0, "b": 2.0, "c": 1.5}) and not judge(rank, {"a": 1.6, "b": 2.0, "c": 1.5})

@@ -149,6 +149,8 @@ def _passes(rule: str, x: Any, value: Any) -> bool | None:
     if value is None:
         return None
     if rule == "is":
+        if _num(value) is not None and _num(x) is not None:
+            return _num(value) == _num(x)
         return str(value).strip().lower() == str(x).strip().lower()
     if rule == "ranking":
         if not isinstance(value, Mapping):
