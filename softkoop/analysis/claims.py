@@ -35,7 +35,7 @@ import statistics
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
-__all__ = ["Claim", "RULES", "SOURCES", "MIN_SEEDS", "CLAIMS", "claim_for", "judge", "describe_test", "median_of",
+__all__ = ["Claim", "RULES", "WORDINGS", "SOURCES", "MIN_SEEDS", "CLAIMS", "claim_for", "judge", "describe_test", "median_of",
            "seed_agreement"]
 
 #: The one written rule: kind of wording -> the test it becomes.
@@ -49,6 +49,18 @@ RULES: dict[str, str] = {
     "is": "value == stated outcome",
     "at most": "value <= X (project goal)",
     "at least": "value >= X (project goal)",
+}
+#: The wordings each rule covers (shown beside the rule on the scorecard).
+WORDINGS: dict[str, str] = {
+    "more than": "more than X; exceeds X; becomes more accurate, increases (X = 1 for a ratio)",
+    "less than": "less than X; within X (an error bound)",
+    "about": "about X; approximately X; roughly X",
+    "between": "X to Y times; X-Y x",
+    "nearly equal": "nearly identical; nearly equivalent; changes very little; negligible (a ratio)",
+    "ranking": "a stated order of models (best first)",
+    "is": "a stated outcome: becomes unstable, does not fit, 5 out of 5",
+    "at most": "a goal of this project (not the thesis): at most X",
+    "at least": "a goal of this project (not the thesis): at least X",
 }
 #: Where a thesis value comes from.
 SOURCES = ("thesis text", "thesis code", "project goal")

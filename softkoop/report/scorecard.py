@@ -13,7 +13,7 @@ from pathlib import Path
 import os
 from typing import Any, Callable, Mapping, Sequence
 
-from ..analysis.claims import MIN_SEEDS, RULES
+from ..analysis.claims import MIN_SEEDS, RULES, WORDINGS
 from ..analysis.results import check_rows, is_by_construction, is_far, read_results
 from .tables import Cell, Column, format_value, results_table, verdict_cell
 
@@ -121,7 +121,7 @@ def scorecard_markdown(paths: Sequence[str | os.PathLike], *, titles: Mapping[st
             total[k] += c[k]
         summary.append({"chapter": Cell(titles.get(name, name), href=f"#{_anchor(titles.get(name, name))}"), **c})
     summary.append({"chapter": Cell("all chapters", text="all chapters"), **total})
-    rule_rows = [{"rule": k, "test": v} for k, v in RULES.items()]
+    rule_rows = [{"rule": k, "words": WORDINGS[k], "test": v} for k, v in RULES.items()]
     lines = [
         "# Scorecard", "",
         "Every number below was measured by executing the chapter notebooks (`make book`). Each judged row "
@@ -138,7 +138,8 @@ def scorecard_markdown(paths: Sequence[str | os.PathLike], *, titles: Mapping[st
         f"thesis's code, not its text. {total['unjudged']} further values were measured without a claim to "
         f"judge; {total['far']} of them differ from the thesis's value by more than 2×.", "",
         "**The rule** (the thesis's wording → the test):", "",
-        _html(results_table(rule_rows, [Column("rule", "wording", align="left"),
+        _html(results_table(rule_rows, [Column("rule", "rule", align="left"),
+                                        Column("words", "the thesis's wording", align="left"),
                                         Column("test", "test", align="left")])), "",
         _html(results_table(summary, [
             Column("chapter", "chapter", align="left"), Column("holds", "✔ holds"),
