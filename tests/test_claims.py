@@ -78,6 +78,8 @@ def test_seeds_median_and_agreement(tmp_path):
     out = read_results(write_results("c", [row], tmp_path, claims=claims))[0]
     assert out["ours"] == 1.3 and out["holds"] is False and out["agree"] == [1, 3]
     assert median_of([3, 1, 2]) == 2 and seed_agreement(claims["x"], [2.5, 6.0]) == (1, 2)
+    assert median_of([7.0, "never", 9.0]) == 9.0 and median_of(["never", 7.0, "never"]) == "never"
+    assert median_of(["yes", "no", "yes"]) == "yes"
     bad = dict(out, agree=[3, 3])
     assert any("agree" in f for f in check_rows([bad]))
 

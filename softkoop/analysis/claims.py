@@ -197,13 +197,16 @@ def _passes(rule: str, x: Any, value: Any) -> bool | None:
 
 
 def median_of(seeds: Mapping[str, Any] | Sequence[Any]) -> Any:
-    """The median of the seeds' values (numbers), or the most common outcome (text)."""
+    """The median of the seeds' values (numbers; a failure such as ``"never"`` ranks above every number),
+    or the most common outcome (text only)."""
     vals = list(seeds.values()) if isinstance(seeds, Mapping) else list(seeds)
     if not vals:
         raise ValueError("seeds: expected at least one value, received none")
     nums = [_num(v) for v in vals]
     if all(n is not None for n in nums):
         return statistics.median(nums)
+    if any(n is not None for n in nums):       # numbers and failures ("never", "diverged"): a failure ranks last
+        return sorted(vals, key=lambda v: math.inf if _num(v) is None else _num(v))[len(vals) // 2]
     return max(set(map(str, vals)), key=[str(v) for v in vals].count)
 
 
