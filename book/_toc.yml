@@ -42,4 +42,5 @@ parts:
           - file: api/systems
           - file: api/hardware
           - file: api/analysis
+          - file: api/report
           - file: api/moved

@@ -371,7 +371,7 @@ def main() -> int:
 
     import softkoop
     from apidoc import write_if_changed, write_pages
-    from softkoop.analysis.results import scorecard_markdown
+    from softkoop.report.scorecard import scorecard_markdown
 
     write_pages(softkoop._SUBPACKAGES)
     write_if_changed(BOOK / "thesis_index.md", thesis_index_page())
