@@ -338,10 +338,12 @@ def attack_range(src, path, key, value, reseal=True):
 
 
 def _load_capped(path, cap_bytes=1 << 30):
-    """load_model in a child under a 1 GiB address-space limit: (exit code, last stderr line, peak RSS MB)."""
+    """load_model in a child under a 1 GiB address-space limit: (exit code, last stderr line, MB by which
+    the peak RSS grew beyond what ``import softkoop`` took)."""
     code = ("import resource, sys\n"
             f"resource.setrlimit(resource.RLIMIT_AS, ({cap_bytes + (600 << 20)}, {cap_bytes + (600 << 20)}))\n"
             "import softkoop\n"
+            "print('base_mb', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024, file=sys.stderr)\n"
             "try:\n    softkoop.load_model(sys.argv[1])\n"
             "except softkoop.ModelFileError as e:\n    print('ModelFileError:', e, file=sys.stderr); sys.exit(3)\n"
             "finally:\n    print('peak_mb', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024, file=sys.stderr)\n")
@@ -349,9 +351,10 @@ def _load_capped(path, cap_bytes=1 << 30):
            "OPENBLAS_NUM_THREADS": "1"}
     p = subprocess.run([sys.executable, "-c", code, str(path)], capture_output=True, text=True, timeout=300, env=env)
     lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    base = next((int(ln.split()[1]) for ln in lines if ln.startswith("base_mb")), 0)
     peak = next((int(ln.split()[1]) for ln in lines if ln.startswith("peak_mb")), None)
-    err = next((ln for ln in reversed(lines) if not ln.startswith("peak_mb")), "")
-    return p.returncode, err, peak
+    err = next((ln for ln in reversed(lines) if not ln.startswith(("peak_mb", "base_mb"))), "")
+    return p.returncode, err, None if peak is None else peak - base
 
 
 @pytest.mark.parametrize("attack, msg", [
@@ -366,7 +369,7 @@ def test_oversized_files_are_refused_before_the_memory_is_allocated(saved, tmp_p
     code, err, peak = _load_capped(path)
     assert code == 3, err                                # ModelFileError, not MemoryError or a kill
     assert re.search(msg, err), err
-    assert peak < 400, f"peak RSS {peak} MB"             # the GiB the file asks for are never allocated
+    assert peak < 300, f"peak RSS grew {peak} MB"        # the GiB the file asks for are never allocated
 
 
 def test_a_symlinked_member_is_refused(saved, tmp_path):
