@@ -76,6 +76,16 @@ MOVED: dict[str, tuple[str, str]] = {
     "softkoop.koopman.UpdateDecision": ("softkoop.mpc.UpdateDecision", "0.2"),
     # the hardware wire format got its own name (softkoop.mpc.protocol is the controller contract)
     "softkoop.hardware.protocol": ("softkoop.hardware.wire", "0.2"),
+    # presentation left the science of softkoop.analysis for softkoop.report
+    **{f"softkoop.analysis.{m}": (f"softkoop.report.{m}", "0.2")
+       for m in ("tables", "score_tables", "plotting", "interactive", "explorers")},
+    **{f"softkoop.analysis.{name}": (f"softkoop.report.{mod}.{name}", "0.2")
+       for name, mod in (("Cell", "tables"), ("Column", "tables"), ("claims_table", "tables"),
+                         ("results_table", "tables"), ("use_book_style", "plotting"),
+                         ("scorecard_markdown", "scorecard"))},
+    "softkoop.analysis.results.scorecard_markdown": ("softkoop.report.scorecard.scorecard_markdown", "0.2"),
+    # build tooling left the package
+    "softkoop._notebooks": ("-moved out of the package: it is the book's build tooling, book/_notebooks.py", "0.2"),
     # Playback answers with the controllers' own result type
     "softkoop.hardware.playback.PlaybackResult": ("softkoop.mpc.MPCResult", "0.2"),
     "softkoop.hardware.playback.PlaybackStatus": ("softkoop.mpc.SolveStatus", "0.2"),

@@ -57,7 +57,7 @@ def test_plot_channels_labels_every_column_and_checks_shapes():
 def test_use_book_style_prints_warnings_without_file_paths(monkeypatch):
     import warnings
 
-    from softkoop.analysis.plotting import short_warning, use_book_style
+    from softkoop.report.plotting import short_warning, use_book_style
 
     monkeypatch.setattr(warnings, "formatwarning", warnings.formatwarning)    # restored after the test
     assert "/work/x.py:3" in warnings.formatwarning("radius 1.02", RuntimeWarning, "/work/x.py", 3)

@@ -14,11 +14,8 @@ Presentation (tables, plots, interactive figures, the scorecard page) lives in :
 the old names here (``softkoop.analysis.tables``, ``.plotting``, ``.score_tables``, ``.interactive``,
 ``.explorers``, ``use_book_style``, ``results_table``, ...) still work and warn.
 """
-import importlib
-import warnings
-
 from . import characterization, claims, evaluation, metrics, repeatability, results, tracking
-from ._moved import MOVED_NAMES
+from .._moved import moved_names
 from .evaluation import Score, compare_models, mean_over_seeds, score_models
 from .results import ResultRow, check_rows, read_results, write_results
 
@@ -27,13 +24,10 @@ __all__ = ["characterization", "claims", "evaluation", "metrics", "repeatability
            "check_rows"]
 
 
+_moved_name = moved_names(__name__, resolve=True)
+
+
 def __getattr__(name: str):
     if name == "ModelScore":
         return getattr(evaluation, name)           # merged into Score; warns
-    if name in MOVED_NAMES:
-        new = MOVED_NAMES[name]
-        warnings.warn(f"softkoop.analysis.{name} moved to {new}; import it from there", DeprecationWarning,
-                      stacklevel=2)
-        mod = importlib.import_module(new)
-        return getattr(mod, name)
-    raise AttributeError(f"module 'softkoop.analysis' has no attribute {name!r}")
+    return _moved_name(name)

@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 from .._io import write_text
+from .._moved import moved_names
 from ._claims_catalog import VALUE_SOURCES
 from .claims import CLAIMS, Claim, judge, median_of, seed_agreement, describe_test
 
@@ -253,3 +254,5 @@ def is_far(row: Mapping, factor: float = 2.0) -> bool:
     """Whether ours and the thesis's value are numbers that differ by more than ``factor`` (default 2x)."""
     q = ratio(row.get("ours"), row.get("thesis"))
     return q is not None and (abs(q) > factor or abs(q) < 1 / factor)
+
+__getattr__ = moved_names(__name__, resolve=True)   # scorecard_markdown moved to softkoop.report.scorecard
