@@ -137,6 +137,11 @@ def test_recorded_plans_are_compared_with_the_nlp_on_the_same_steps():
     # (a negative gap: the warm-started iteration sits in a better local optimum than the NLP's)
     assert np.all(g_it < 1e-5) and np.sum(np.abs(g_it) < 1e-5) >= 2
     assert g_kb[0] > 0.01 and np.all(g_kb > -1e-6)
+    # polished: the reference is the best local optimum found from the NLP's and the plan's starts
+    p_it = nlp_cost_gaps(recs["iterated"], nlp, [0, 3, 7], polish=True)
+    p_kb = nlp_cost_gaps(recs["kbmpc"], nlp, [0, 3, 7], polish=True)
+    assert np.all(p_it > -1e-8) and np.all(p_it < 1e-5)        # the converged plans are local optima
+    assert np.all(p_kb >= g_kb - 1e-9) and p_kb[0] > 0.01
 
 
 # -- iterated K-BMPC that says what it did (issue 23, item 4) ----------------------------------------

@@ -129,7 +129,21 @@ class PlanRecorder:
         self.controller.observe_applied(u)
 
 
-def nlp_cost_gaps(recorder: PlanRecorder, nlp: Any, steps: Any) -> np.ndarray:
+def _polish(ctrl: KBMPC, z0, U, r, u_prev, model) -> float:
+    """The exact cost after a local descent (L-BFGS-B within the input bounds) from plan ``U``."""
+    from scipy.optimize import minimize
+
+    def cost(v):
+        with np.errstate(over="ignore", invalid="ignore"):
+            J = bilinear_cost(ctrl, z0, v, r, u_prev, model)
+        return J if np.isfinite(J) else 1e300
+    bounds = None if ctrl.u_bounds is None else list(zip(np.tile(ctrl.u_bounds[0], ctrl.horizon),
+                                                         np.tile(ctrl.u_bounds[1], ctrl.horizon)))
+    res = minimize(cost, np.ravel(U), method="L-BFGS-B", bounds=bounds, options={"maxiter": 500})
+    return min(float(res.fun), cost(np.ravel(U)))
+
+
+def nlp_cost_gaps(recorder: PlanRecorder, nlp: Any, steps: Any, *, polish: bool = False) -> np.ndarray:
     """Relative gaps ``(J_plan - J_nlp) / J_nlp`` (shape (k,)) of the exact bilinear cost of the plans
     recorded at ``steps`` (indices into ``recorder.records``) over the NLP's optimum from the same
     lifted state, previous input, reference and model (the NLP is reset at each, so cold-started).
@@ -137,6 +151,11 @@ def nlp_cost_gaps(recorder: PlanRecorder, nlp: Any, steps: Any) -> np.ndarray:
     ``nlp`` is a :func:`bilinear_nlp`; ``None`` builds one per model the controller used (a
     wrapper may change it through ``set_model``). A given ``nlp`` built on another model than a
     recorded step's is a ValueError (its gap would compare different problems).
+
+    A cold-started NLP can end in a worse local optimum than the plan (a negative gap), which says
+    little about the plan. With ``polish=True`` the reference is the best of the NLP's plan and of
+    local descents (L-BFGS-B in the input bounds) from it and from the recorded plan: the gap is then
+    >= 0 up to the descents' tolerance, and 0 when the plan is a local optimum no other start beats.
     """
     ctrl = recorder.inner
     built: dict = {}
@@ -154,16 +173,20 @@ def nlp_cost_gaps(recorder: PlanRecorder, nlp: Any, steps: Any) -> np.ndarray:
                                  f"(changed by set_model); pass nlp=None to build one per model")
         solver.reset(u_prev)
         plan = solver.step(z0, r).u_plan
-        J_nlp = bilinear_cost(ctrl, z0, plan, r, u_prev, model)
-        gaps.append((bilinear_cost(ctrl, z0, U, r, u_prev, model) - J_nlp) / max(J_nlp, 1e-300))
+        with np.errstate(over="ignore", invalid="ignore"):
+            J_nlp = bilinear_cost(ctrl, z0, plan, r, u_prev, model)
+            J = bilinear_cost(ctrl, z0, U, r, u_prev, model)
+        if polish:
+            J_nlp = min(J_nlp, _polish(ctrl, z0, plan, r, u_prev, model), _polish(ctrl, z0, U, r, u_prev, model))
+        gaps.append((J - J_nlp) / max(J_nlp, 1e-300))
     return np.array(gaps)
 
 
-def run_with_nlp_gaps(plant: Any, controllers: dict, reference: Any, nlp: Any, steps: Any,
+def run_with_nlp_gaps(plant: Any, controllers: dict, reference: Any, nlp: Any, steps: Any, *, polish: bool = False,
                       **run_kw: Any) -> tuple[dict, dict]:
     """Run each controller in closed loop (:func:`~softkoop.mpc.run_closed_loop`); for K-BMPC-like
     controllers without re-lifting, and wrappers of them, also the gaps of their plans to ``nlp`` at
-    ``steps`` (:func:`nlp_cost_gaps`; ``nlp=None`` builds one per model). Re-lifted controllers
+    ``steps`` (:func:`nlp_cost_gaps`; ``nlp=None`` builds one per model, ``polish`` as there). Re-lifted controllers
     solve another (re-lifted) problem and other controllers no bilinear one: their gaps are None.
     Returns ``(results by name, gaps by name)``."""
     from .closed_loop import run_closed_loop
@@ -177,7 +200,7 @@ def run_with_nlp_gaps(plant: Any, controllers: dict, reference: Any, nlp: Any, s
         bilinear = inner is not None and not getattr(inner, "relift", False)
         loop = PlanRecorder(ctrl) if bilinear else ctrl
         runs[name] = run_closed_loop(plant, loop, reference, progress=False, **run_kw)
-        gaps[name] = nlp_cost_gaps(loop, nlp, steps) if bilinear else None
+        gaps[name] = nlp_cost_gaps(loop, nlp, steps, polish=polish) if bilinear else None
     return runs, gaps
 
 
