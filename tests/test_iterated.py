@@ -293,3 +293,25 @@ def test_gaps_are_summarized_as_a_distribution():
     assert s.percentiles[50] == pytest.approx(0.002)
     with pytest.raises(ValueError, match="gaps: expected at least one finite gap, received 2 values \\(1 not finite\\)"):
         summarize_gaps([0.1, np.nan])
+
+
+def test_a_relifting_controller_is_measured_against_descents_of_its_own_cost():
+    from softkoop.mpc import PlanRecorder, nlp_cost_gaps
+    from softkoop.mpc.nlp_gap import _plan_cost
+
+    model = _bilinear_model()
+    rec = PlanRecorder(IteratedKBMPC(model, 6, W, u_bounds=BOUNDS, relift=True, max_iter=60, tol=1e-10))
+    rec.reset()
+    y = np.array([0.2, -0.1])
+    costs = []
+    for k in range(5):
+        res = rec.step(y, np.tile([0.3, 0.1], (6, 1)))
+        costs.append(res.cost)
+        rec.observe_applied(res.u)
+        y = model.simulate(y, res.u[None], relift=True)[1]
+    z0, u_prev, r, U, mats = rec.records[3]
+    assert _plan_cost(rec.inner, z0, U, r, u_prev, mats) == pytest.approx(costs[3], rel=1e-12)   # its own cost
+    with pytest.raises(ValueError, match="polish: a re-lifting controller solves another problem"):
+        nlp_cost_gaps(rec, None, [3])
+    g = nlp_cost_gaps(rec, None, [0, 2, 4], polish=True)
+    assert np.all(g > -1e-6) and np.all(g < 1e-4)          # converged plans: local optima of the re-lifted cost

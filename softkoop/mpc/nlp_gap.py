@@ -129,13 +129,35 @@ class PlanRecorder:
         self.controller.observe_applied(u)
 
 
+def _relifted_cost(ctrl: Any, z0, U, r, u_prev, model) -> float:
+    """The cost a re-lifting IteratedKBMPC minimizes: each predicted state re-lifted,
+    ``z[i+1] = g(C_x (A z[i] + B u[i] + sum_j H_j z[i] u_j[i]))``."""
+    A, B, H = model
+    U = np.asarray(U, dtype=float).reshape(ctrl.horizon, ctrl.n_inputs)
+    z, Y = np.asarray(z0, dtype=float), []
+    for u in U:
+        x = (A @ z + B @ u + np.tensordot(u, H, axes=1) @ z)[:ctrl._n_x]
+        if not np.all(np.isfinite(x)):
+            return np.inf
+        z = np.asarray(ctrl._relift_fn(x), dtype=float)
+        Y.append(ctrl.Cr @ z)
+    return ctrl.qp.cost(U.ravel(), np.ravel(Y), np.ravel(r), np.asarray(u_prev, dtype=float))
+
+
+def _plan_cost(ctrl: Any, z0, U, r, u_prev, model) -> float:
+    """The exact cost of the problem ``ctrl`` solves (re-lifted or lifted bilinear)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        if getattr(ctrl, "relift", False):
+            return _relifted_cost(ctrl, z0, U, r, u_prev, model)
+        return bilinear_cost(ctrl, z0, U, r, u_prev, model)
+
+
 def _polish(ctrl: KBMPC, z0, U, r, u_prev, model) -> float:
     """The exact cost after a local descent (L-BFGS-B within the input bounds) from plan ``U``."""
     from scipy.optimize import minimize
 
     def cost(v):
-        with np.errstate(over="ignore", invalid="ignore"):
-            J = bilinear_cost(ctrl, z0, v, r, u_prev, model)
+        J = _plan_cost(ctrl, z0, v, r, u_prev, model)
         return J if np.isfinite(J) else 1e300
     bounds = None if ctrl.u_bounds is None else list(zip(np.tile(ctrl.u_bounds[0], ctrl.horizon),
                                                          np.tile(ctrl.u_bounds[1], ctrl.horizon)))
@@ -156,12 +178,26 @@ def nlp_cost_gaps(recorder: PlanRecorder, nlp: Any, steps: Any, *, polish: bool 
     little about the plan. With ``polish=True`` the reference is the best of the NLP's plan and of
     local descents (L-BFGS-B in the input bounds) from it and from the recorded plan: the gap is then
     >= 0 up to the descents' tolerance, and 0 when the plan is a local optimum no other start beats.
+
+    A re-lifting controller (``IteratedKBMPC(relift=True)``) solves another problem than the bilinear
+    NLP: its gaps need ``polish=True`` and are taken to the best of local descents of its own
+    (re-lifted) cost from its plan and from the held previous input (``nlp`` is not used).
     """
     ctrl = recorder.inner
     built: dict = {}
     gaps = []
+    relift = getattr(ctrl, "relift", False)
+    if relift and not polish:
+        raise ValueError("polish: a re-lifting controller solves another problem than the bilinear NLP; expected "
+                         "polish=True (the reference is then a local descent of its own cost), received False")
     for k in steps:
         z0, u_prev, r, U, model = recorder.records[k]
+        if relift:
+            held = np.tile(u_prev, (ctrl.horizon, 1))
+            held = held if ctrl.u_bounds is None else np.clip(held, *ctrl.u_bounds)
+            J_ref = min(_polish(ctrl, z0, U, r, u_prev, model), _polish(ctrl, z0, held, r, u_prev, model))
+            gaps.append((_plan_cost(ctrl, z0, U, r, u_prev, model) - J_ref) / max(J_ref, 1e-300))
+            continue
         solver = nlp
         if solver is None:
             key = tuple(id(a) for a in model)
@@ -185,10 +221,10 @@ def nlp_cost_gaps(recorder: PlanRecorder, nlp: Any, steps: Any, *, polish: bool 
 def run_with_nlp_gaps(plant: Any, controllers: dict, reference: Any, nlp: Any, steps: Any, *, polish: bool = False,
                       **run_kw: Any) -> tuple[dict, dict]:
     """Run each controller in closed loop (:func:`~softkoop.mpc.run_closed_loop`); for K-BMPC-like
-    controllers without re-lifting, and wrappers of them, also the gaps of their plans to ``nlp`` at
-    ``steps`` (:func:`nlp_cost_gaps`; ``nlp=None`` builds one per model, ``polish`` as there). Re-lifted controllers
-    solve another (re-lifted) problem and other controllers no bilinear one: their gaps are None.
-    Returns ``(results by name, gaps by name)``."""
+    controllers, and wrappers of them, also the gaps of their plans to ``nlp`` at ``steps``
+    (:func:`nlp_cost_gaps`; ``nlp=None`` builds one per model, ``polish`` as there). Re-lifting
+    controllers get gaps only with ``polish=True``; other controllers solve no bilinear problem.
+    Their gaps are None. Returns ``(results by name, gaps by name)``."""
     from .closed_loop import run_closed_loop
 
     runs, gaps = {}, {}
@@ -197,7 +233,7 @@ def run_with_nlp_gaps(plant: Any, controllers: dict, reference: Any, nlp: Any, s
             inner = bilinear_inside(ctrl)
         except TypeError:
             inner = None
-        bilinear = inner is not None and not getattr(inner, "relift", False)
+        bilinear = inner is not None and (polish or not getattr(inner, "relift", False))
         loop = PlanRecorder(ctrl) if bilinear else ctrl
         runs[name] = run_closed_loop(plant, loop, reference, progress=False, **run_kw)
         gaps[name] = nlp_cost_gaps(loop, nlp, steps, polish=polish) if bilinear else None
