@@ -86,6 +86,9 @@ MOVED: dict[str, tuple[str, str]] = {
     "softkoop.analysis.results.scorecard_markdown": ("softkoop.report.scorecard.scorecard_markdown", "0.2"),
     # build tooling left the package
     "softkoop._notebooks": ("-moved out of the package: it is the book's build tooling, book/_notebooks.py", "0.2"),
+    # the comparison of iterated K-BMPC with the bilinear NLP got its own module
+    **{f"softkoop.mpc.iterated.{name}": (f"softkoop.mpc.nlp_gap.{name}", "0.2")
+       for name in ("bilinear_cost", "bilinear_nlp", "PlanRecorder", "nlp_cost_gaps", "run_with_nlp_gaps")},
     # Playback answers with the controllers' own result type
     "softkoop.hardware.playback.PlaybackResult": ("softkoop.mpc.MPCResult", "0.2"),
     "softkoop.hardware.playback.PlaybackStatus": ("softkoop.mpc.SolveStatus", "0.2"),

@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from .._moved import moved_names
 from .._validation import check_int, check_positive
 from .condensed import ltv_prediction
 from .cost import MPCWeights, reference_window
@@ -263,3 +264,6 @@ class IteratedKBMPC(KBMPC):
         self.costs_.append(costs)
         y_pred = Z @ self.Cr.T
         return self._finish(U, y_pred, float(J), status, t0, msg, iterations=it)
+
+
+__getattr__ = moved_names(__name__, resolve=True)   # the NLP-gap helpers moved to softkoop.mpc.nlp_gap
