@@ -4,7 +4,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-.PHONY: book book-check browser test bench bench-peers venv clean
+.PHONY: book book-check lab lab-check browser test bench bench-peers venv clean
 
 venv: $(STAMP)
 
@@ -15,16 +15,26 @@ $(STAMP): environment.txt pyproject.toml
 	$(PY) -m pip install --quiet --no-deps --config-settings editable_mode=compat -e .
 	touch $(STAMP)
 
-## Main job: execute every chapter notebook in full mode, build the HTML book (offline, warnings as
-## errors), then open every page in headless Chromium (book/check.py: console errors, missing assets,
-## tables, every slider/dropdown, a screenshot per page).
+## Main job: execute the chapter notebooks in full mode (only those whose notebook, package sources, data
+## or environment changed since their last run here; two at a time), build the HTML book (offline,
+## warnings as errors), then open every page in headless Chromium (book/check.py: console errors, missing
+## assets, tables, every slider/dropdown, a screenshot per page) and run the live widgets in JupyterLab.
 book: $(STAMP)
 	$(PY) book/build.py
 	$(MAKE) --no-print-directory book-check
 
-## The browser check alone, on the book already built. Without Chromium or Node it says so loudly.
+## The browser checks alone, on the book already built. Without Chromium or Node they say so loudly.
 book-check: browser
 	$(PY) book/check.py --if-available
+	$(PY) book/lab.py --check --if-available
+
+## JupyterLab on the project's kernel with every chapter open, on 127.0.0.1 only ($$LAB_PORT, default 8888).
+lab: $(STAMP)
+	$(PY) book/lab.py
+
+## The JupyterLab widget test alone: Ch. 2, 3.2 and 4.3 run live in fast mode, a control moved, the figure checked.
+lab-check: $(STAMP) browser
+	$(PY) book/lab.py --check --if-available
 
 ## Debian's chromium for the browser check: installed with apt-get when missing and running as root.
 browser:

@@ -64,15 +64,17 @@ def toc_files() -> list[str]:
 
 
 def _hide_injected_parameters(path: Path) -> None:
-    """The cell papermill injects (machine paths) is not shown in the book."""
-    import nbformat
-
-    nb = nbformat.read(path, as_version=4)
-    for cell in nb.cells:
-        tags = cell.metadata.get("tags", [])
+    """The cell papermill injects (machine paths) is not shown in the book (plain JSON: nbformat's
+    validation of a notebook with many outputs takes seconds)."""
+    nb = json.loads(path.read_text())
+    changed = False
+    for cell in nb["cells"]:
+        tags = cell.setdefault("metadata", {}).setdefault("tags", [])
         if "injected-parameters" in tags and "remove-cell" not in tags:
-            cell.metadata["tags"] = tags + ["remove-cell"]
-    nbformat.write(nb, path)
+            tags.append("remove-cell")
+            changed = True
+    if changed:
+        path.write_text(json.dumps(nb, indent=1, ensure_ascii=False) + "\n")
 
 
 def _headings(name: str) -> list[tuple[int, str]]:
@@ -133,6 +135,18 @@ def scorecard_links(names: list[str]):
                     return f"{chapter}.html#{anchor}"
         return None
     return titles, link
+
+
+#: Where the scorecard's verdict filter and fold buttons go (``_static/softkoop-scorecard.js`` fills it).
+SCORECARD_CONTROLS = '<div class="sk-scorecard-controls" role="toolbar" aria-label="scorecard filter"></div>'
+
+
+def scorecard_page(markdown: str) -> str:
+    """The scorecard page with its controls above the first chapter section (one foldable ``##`` each)."""
+    head, sep, rest = markdown.partition("\n## ")
+    if not sep:
+        return markdown
+    return f"{head}\n{SCORECARD_CONTROLS}\n\n## {rest}"
 
 
 def thesis_index_page() -> str:
@@ -378,7 +392,7 @@ def main() -> int:
     write_if_changed(BOOK / "performance.md", performance_page(RESULTS))   # the committed bench_*.json, also with --fast
     files = [f for f in sorted(results_dir.glob("*.json")) if f.stem in present]   # not bench_*.json
     titles, link = scorecard_links([f.stem for f in files])
-    write_if_changed(BOOK / "scorecard.md", scorecard_markdown(files, titles=titles, link=link))
+    write_if_changed(BOOK / "scorecard.md", scorecard_page(scorecard_markdown(files, titles=titles, link=link)))
     cmd = [str(Path(sys.executable).parent / "jupyter-book"), "build", str(BOOK), "-W", "--keep-going"]
     print("[book]", " ".join(cmd), flush=True)
     rc = subprocess.call(cmd)

@@ -7,7 +7,8 @@ counts ``<table>`` elements against the tables the page prints (code-cell output
 notebook; GFM and raw-HTML tables of a Markdown page) and any ``| a |---|`` text left unrendered;
 checks that every link to ``page.html#section`` finds its section and that no machine path
 (``/work/...``, ``/tmp/...``, a home directory) shows in the page; applies every step of every plotly slider and dropdown with the figure's own arguments and checks
-that the figure's data changed; counts ipywidget controls (they need a kernel); and saves a
+that the figure's data changed; counts ipywidget controls (they need a kernel); on the scorecard, applies every verdict filter (exactly the rows
+of that verdict stay visible) and a fold button; and saves a
 full-page screenshot to ``book/_build/check/``. It prints a summary table, writes
 ``book/_build/check/report.json`` and exits non-zero when any page fails.
 
@@ -161,6 +162,12 @@ def judge(rec: dict) -> list[str]:
         bad.append(f"{len(rec['images'])} broken images")
     if rec.get("machine_paths"):
         bad.append(f"machine paths in the page: {', '.join(rec['machine_paths'][:3])}")
+    sc = rec.get("scorecard")
+    if sc is not None:
+        wrong = {k: f for k, f in sc["filters"].items() if f["wrong"] or f["shown"] != f["expected"]}
+        if not sc["sections"] or len(sc["filters"]) < 5 or wrong or not sc["fold_hides"] or not sc.get("unfold_shows"):
+            bad.append(f"scorecard controls: {sc['sections']} fold buttons, filters {sc['filters']}, "
+                       f"fold hides {sc['fold_hides']}, unfold shows {sc.get('unfold_shows')}")
     if rec["broken_anchors"]:
         bad.append(f"{len(rec['broken_anchors'])} links to a missing section: {', '.join(rec['broken_anchors'][:5])}")
     return bad

@@ -60,11 +60,24 @@ def _rec(**kw):
     ({"controls": [{"figure": 0, "kind": "slider", "index": 0, "steps": 3, "changed": 1, "unchanged": ["b"],
                     "errors": []}]}, "1 steps change nothing"),
     ({"broken_anchors": ["x.html#y"]}, "links to a missing section"),
-    ({"machine_paths": ["/work/main/results/ch2.json"]}, "machine paths in the page")])
+    ({"machine_paths": ["/work/main/results/ch2.json"]}, "machine paths in the page"),
+    ({"scorecard": {"sections": 9, "filters": {k: {"expected": 3, "shown": 3, "wrong": 0} for k in
+                                                ("all", "holds", "fails", "none", "far")} | {"fails": {
+                                                    "expected": 2, "shown": 3, "wrong": 1}},
+                    "fold_hides": True, "unfold_shows": True}}, "scorecard controls"),
+    ({"scorecard": {"sections": 9, "filters": {k: {"expected": 3, "shown": 3, "wrong": 0} for k in
+                                                ("all", "holds", "fails", "none", "far")},
+                    "fold_hides": False, "unfold_shows": True}}, "scorecard controls")])
 def test_judge_fails_a_page_for_each_problem(change, reason):
     assert check.judge(_rec()) == []
     problems = check.judge(_rec(**change))
     assert len(problems) == 1 and reason in problems[0]
+
+
+def test_a_working_scorecard_passes():
+    sc = {"sections": 9, "filters": {k: {"expected": 3, "shown": 3, "wrong": 0} for k in
+                                     ("all", "holds", "fails", "none", "far")}, "fold_hides": True, "unfold_shows": True}
+    assert check.judge(_rec(scorecard=sc)) == []
 
 
 def test_without_chromium_the_check_says_so(monkeypatch, capsys):

@@ -147,6 +147,33 @@ for (const rel of cfg.pages) {
       rec.controls.push(res);
     }
   }
+  // the scorecard's controls (_static/softkoop-scorecard.js): each verdict filter shows exactly its rows,
+  // and a chapter's fold button hides its tables
+  if (await page.$(".sk-scorecard-controls")) {
+    rec.scorecard = await page.evaluate(async () => {
+      const out = { sections: document.querySelectorAll("button.sk-fold").length, filters: {}, fold_hides: false };
+      const rows = [...document.querySelectorAll("table.sk-table tbody tr[data-verdict]")];
+      for (const b of document.querySelectorAll(".sk-scorecard-controls button[data-kind]")) {
+        b.click();
+        await new Promise((r) => setTimeout(r, 50));
+        const k = b.dataset.kind;
+        const want = (tr) => k === "all" || tr.dataset.verdict === k || (k === "none" && tr.dataset.verdict === "far");
+        const visible = rows.filter((tr) => tr.offsetParent !== null);
+        out.filters[k] = { expected: rows.filter(want).length, shown: visible.length,
+                           wrong: visible.filter((tr) => !want(tr)).length };
+      }
+      document.querySelector(".sk-scorecard-controls button[data-kind=all]").click();
+      const fold = document.querySelector("button.sk-fold");
+      if (fold) {
+        const t = fold.closest("section").querySelector("table.sk-table");
+        fold.click();
+        out.fold_hides = !!t && t.offsetParent === null;
+        fold.click();
+        out.unfold_shows = !!t && t.offsetParent !== null;
+      }
+      return out;
+    });
+  }
   const shot = path.join(cfg.shots, rel.replace(/[\\/]/g, "__").replace(/\.html$/, ".png"));
   try {
     // captureBeyondViewport: true renders the theme's sticky sidebars out of place: the article is
