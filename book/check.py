@@ -10,7 +10,9 @@ checks that every link to ``page.html#section`` finds its section and that no ma
 that the figure's data changed; counts ipywidget controls (they need a kernel); on the scorecard, applies every verdict filter (exactly the rows
 of that verdict stay visible) and a fold button; and saves a
 full-page screenshot to ``book/_build/check/``. It prints a summary table, writes
-``book/_build/check/report.json`` and exits non-zero when any page fails.
+``book/_build/check/report.json`` and exits non-zero when any page fails. A page whose HTML, the book's
+static files and this check are byte for byte those of its last passing check is not opened again
+(``--all`` opens every page); its tables and links are still recounted against the current sources.
 
 Chromium is Debian's ``chromium`` (or ``$CHROMIUM``); it is driven by Node with ``puppeteer-core``,
 pinned in ``book/check/package-lock.json`` and installed by ``npm ci`` into ``book/_build/node``.
@@ -20,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import hashlib
 import http.server
 import json
 import os
@@ -140,6 +143,35 @@ def serve(directory: Path) -> tuple[http.server.ThreadingHTTPServer, str]:
     return srv, f"http://127.0.0.1:{srv.server_address[1]}/"
 
 
+def page_digest(rel: str) -> str:
+    """SHA-256 of what the browser sees of page ``rel`` and how it is checked: the page's HTML, every
+    static file of the built book, and the check itself (this file and ``check/check.mjs``)."""
+    h = hashlib.sha256((HTML / rel).read_bytes())
+    h.update(_static_digest())
+    for f in (Path(__file__), BOOK / "check" / "check.mjs"):
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=1)
+def _static_digest() -> bytes:
+    h = hashlib.sha256()
+    for f in sorted((HTML / "_static").rglob("*")):
+        if f.is_file():
+            h.update(f.relative_to(HTML).as_posix().encode())
+            h.update(hashlib.sha256(f.read_bytes()).digest())
+    return h.digest()
+
+
+def unchanged_passes(digests: dict[str, str]) -> list[dict]:
+    """The records of the last report whose page passed and has the same :func:`page_digest` now."""
+    try:
+        last = json.loads((OUT / "report.json").read_text())
+    except (OSError, ValueError):
+        return []
+    return [r for r in last if not r.get("problems") and r.get("digest") and digests.get(r["page"]) == r["digest"]]
+
+
 def judge(rec: dict) -> list[str]:
     """The reasons a page fails (empty: it passes)."""
     bad = []
@@ -197,6 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--if-available", action="store_true",
                     help="without Chromium or Node, print a notice and exit 0 instead of failing")
     ap.add_argument("--pages", nargs="*", default=None, help="only these pages (e.g. ch2_statics)")
+    ap.add_argument("--all", action="store_true", help="open every page, also those unchanged since they passed")
     args = ap.parse_args(argv)
 
     chromium, node = find_chromium(), shutil.which("node")
@@ -212,26 +245,37 @@ def main(argv: list[str] | None = None) -> int:
                    if not SKIP_DIRS.intersection(p.relative_to(HTML).parts))
     if args.pages:
         pages = [p for p in pages if p[:-5] in args.pages]
-    modules = ensure_node_modules()
     OUT.mkdir(parents=True, exist_ok=True)
-    srv, base = serve(HTML)
-    cfg = OUT / "config.json"
-    raw = OUT / "raw.json"
-    cfg.write_text(json.dumps({"chromium": chromium, "base": base, "pages": pages, "shots": str(OUT),
-                               "out": str(raw), "node_modules": str(modules)}))
-    print(f"[check] {len(pages)} pages in {Path(chromium).name} (headless) ...", flush=True)
-    try:
-        subprocess.run([node, str(BOOK / "check" / "check.mjs"), str(cfg)], check=True, timeout=1800)
-    finally:
-        srv.shutdown()
-    report = json.loads(raw.read_text())
+    digests = {rel: page_digest(rel) for rel in pages}
+    reused = [] if args.all else unchanged_passes(digests)
+    todo = [p for p in pages if p not in {r["page"] for r in reused}]
+    if reused:
+        print(f"[check] {len(reused)} pages unchanged since they passed (same HTML, static files and check): "
+              "not opened again (--all opens them)", flush=True)
+    report = []
+    if todo:
+        modules = ensure_node_modules()
+        srv, base = serve(HTML)
+        cfg = OUT / "config.json"
+        raw = OUT / "raw.json"
+        cfg.write_text(json.dumps({"chromium": chromium, "base": base, "pages": todo, "shots": str(OUT),
+                                   "out": str(raw), "node_modules": str(modules)}))
+        print(f"[check] {len(todo)} pages in {Path(chromium).name} (headless) ...", flush=True)
+        try:
+            subprocess.run([node, str(BOOK / "check" / "check.mjs"), str(cfg)], check=True, timeout=1800)
+        finally:
+            srv.shutdown()
+        report = json.loads(raw.read_text())
+        for r in report:
+            r["digest"] = digests[r["page"]]
+    report = sorted(report + reused, key=lambda r: r["page"])
     ids: dict[str, set[str]] = {}
     for r in report:
         r["broken_anchors"] = broken_anchors(r["page"], ids)
         r["html_kib"] = (HTML / r["page"]).stat().st_size / 1024
         r["expected_output_tables"], r["expected_prose_tables"] = expected_tables(r["page"])
         r["problems"] = judge(r)
-        if r.get("screenshot"):
+        if r.get("screenshot") and Path(r["screenshot"]).is_absolute():
             r["screenshot"] = str(Path(r["screenshot"]).relative_to(BOOK.parent))
     (OUT / "report.json").write_text(json.dumps(report, indent=1))
     print(summary(report))

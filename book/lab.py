@@ -11,7 +11,9 @@ Usage:
   in headless Chromium (``book/check/lab.mjs``, the puppeteer-core of the book check), runs all cells,
   moves a control and checks that the figure changes: an ipywidget where the page has one (Ch. 2's
   zonotope sliders, Ch. 3.2's rollout dropdown), else its plotly slider (Ch. 4.3 has no ipywidget).
-  Writes ``book/_build/lab-check/report.json`` and exits non-zero when a page fails.
+  Writes ``book/_build/lab-check/report.json`` and exits non-zero when a page fails. A pass is stamped
+  with the digest of what it depends on (the three notebooks, the package, ``environment.txt``, the test):
+  with none of them changed the test is not run again (``--force`` runs it).
 """
 from __future__ import annotations
 
@@ -126,16 +128,35 @@ def fast_copies(folder: Path, names: tuple[str, ...] = LIVE_PAGES) -> list[Path]
     return out
 
 
-def check(if_available: bool) -> int:
-    """The browser test of the live widgets (see the module docstring)."""
-    sys.path.insert(0, str(BOOK))
-    from check import banner, ensure_node_modules, find_chromium
+def check_inputs() -> list[Path]:
+    """What the live-widget test's verdict depends on: the live pages, the package, the environment, the test."""
+    return [*(NOTEBOOKS / f"{n}.ipynb" for n in LIVE_PAGES), ROOT / "softkoop", ROOT / "environment.txt",
+            Path(__file__), BOOK / "check" / "lab.mjs"]
+
+
+def check(if_available: bool, force: bool = False) -> int:
+    """The browser test of the live widgets (see the module docstring); skipped when nothing it depends on
+    (:func:`check_inputs`) changed since it last passed, unless ``force``."""
+    here = str(Path(__file__).resolve().parent)
+    sys.path.insert(0, here)                  # the book's own tooling, beside this file
+    try:
+        from chapters import digest
+        from check import banner, ensure_node_modules, find_chromium
+    finally:
+        sys.path.remove(here)
+
+    work = BOOK / "_build" / "lab-check"
+    stamp, key = work / "passed.json", digest(check_inputs())
+    if not force and stamp.is_file() and json.loads(stamp.read_text()).get("digest") == key:
+        print("[lab-check] the live pages, the package and the test are unchanged since the widget test passed: "
+              "not run again (--force runs it)", flush=True)
+        return 0
+    stamp.unlink(missing_ok=True)
 
     chromium, node = find_chromium(), __import__("shutil").which("node")
     if chromium is None or node is None:
         banner(f"JUPYTERLAB WIDGET CHECK NOT RUN: no {'Chromium' if chromium is None else 'Node'} on this machine")
         return 0 if if_available else 2
-    work = BOOK / "_build" / "lab-check"
     fast_copies(work)
     _write_workspace(work / "workspaces", [])
     port, token = _free_port(), secrets.token_hex(16)
@@ -165,16 +186,20 @@ def check(if_available: bool) -> int:
               + (f"; errors: {'; '.join(r['errors'][:3])}" if r["errors"] else ""), flush=True)
     failed = [r["page"] for r in report if not r["changed"] or r["errors"]]
     print(f"[lab-check] {len(report) - len(failed)} of {len(report)} live pages pass", flush=True)
-    return 1 if failed or len(report) != len(LIVE_PAGES) else 0
+    if failed or len(report) != len(LIVE_PAGES):
+        return 1
+    stamp.write_text(json.dumps({"digest": key, "pages": report}))
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--check", action="store_true", help="run the browser test of the live widgets")
     ap.add_argument("--if-available", action="store_true", help="with --check: without Chromium or Node, exit 0")
+    ap.add_argument("--force", action="store_true", help="with --check: run even when nothing changed since it passed")
     args = ap.parse_args(argv)
     if args.check:
-        return check(args.if_available)
+        return check(args.if_available, args.force)
     names = sorted(p.stem for p in NOTEBOOKS.glob("*.ipynb"))
     workspaces = BOOK / "_build" / "lab" / "workspaces"
     _write_workspace(workspaces, names)

@@ -86,3 +86,27 @@ def test_without_chromium_the_check_says_so(monkeypatch, capsys):
     assert check.main([]) == 2
     out = capsys.readouterr().out
     assert "BROWSER CHECK NOT RUN: no Chromium" in out
+
+
+def test_a_passed_page_is_reused_only_while_its_html_static_files_and_check_are_unchanged(tmp_path, monkeypatch):
+    html, out = tmp_path / "html", tmp_path / "check"
+    (html / "_static").mkdir(parents=True)
+    out.mkdir()
+    (html / "a.html").write_text("<p>a</p>")
+    (html / "b.html").write_text("<p>b</p>")
+    (html / "_static" / "s.css").write_text("p {}")
+    monkeypatch.setattr(check, "HTML", html)
+    monkeypatch.setattr(check, "OUT", out)
+    check._static_digest.cache_clear()
+    d = {p: check.page_digest(p) for p in ("a.html", "b.html")}
+    (out / "report.json").write_text(json.dumps([
+        {"page": "a.html", "problems": [], "digest": d["a.html"]},
+        {"page": "b.html", "problems": ["1 console errors"], "digest": d["b.html"]}]))
+    assert [r["page"] for r in check.unchanged_passes(d)] == ["a.html"]          # b failed: opened again
+    (html / "a.html").write_text("<p>a, edited</p>")
+    assert check.unchanged_passes({p: check.page_digest(p) for p in d}) == []
+    (html / "a.html").write_text("<p>a</p>")
+    (html / "_static" / "s.css").write_text("p { color: red }")                   # a static file changed
+    check._static_digest.cache_clear()
+    assert check.unchanged_passes({p: check.page_digest(p) for p in d}) == []
+    check._static_digest.cache_clear()

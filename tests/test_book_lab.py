@@ -43,3 +43,26 @@ def test_the_live_pages_run_in_fast_mode(tmp_path):
         assert len(injected) == 1 and "FAST = True" in injected[0].source
         params = [i for i, c in enumerate(cells) if "parameters" in c.metadata.get("tags", [])]
         assert cells.index(injected[0]) == params[0] + 1              # after the parameters cell
+
+
+def test_a_pass_is_reused_only_while_nothing_it_depends_on_changed(tmp_path, monkeypatch, capsys):
+    import json
+
+    sys.path.insert(0, str(ROOT / "book"))
+    try:
+        import chapters
+        import check
+    finally:
+        sys.path.remove(str(ROOT / "book"))
+    monkeypatch.setattr(lab, "BOOK", tmp_path)
+    monkeypatch.setattr(check, "find_chromium", lambda: None)               # a real run stops here
+    stamp = tmp_path / "_build" / "lab-check" / "passed.json"
+    stamp.parent.mkdir(parents=True)
+    stamp.write_text(json.dumps({"digest": chapters.digest(lab.check_inputs())}))
+    assert lab.check(if_available=False) == 0
+    assert "unchanged since the widget test passed" in capsys.readouterr().out
+    assert lab.check(if_available=False, force=True) == 2                  # forced: no browser here
+    assert not stamp.exists()                                               # and the stamp is gone
+    stamp.write_text(json.dumps({"digest": "another tree"}))
+    assert lab.check(if_available=False) == 2
+    assert ROOT / "softkoop" in lab.check_inputs() and ROOT / "environment.txt" in lab.check_inputs()
