@@ -329,8 +329,8 @@ def _short(stem: str) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fast", action="store_true", help="execute notebooks in their fast mode (a quick look)")
-    ap.add_argument("--only", nargs="*", default=None, help="execute only these notebooks (others keep their "
-                    "previous executed copy)")
+    ap.add_argument("--only", nargs="*", default=None, help="consider only these notebooks (each still runs only "
+                    "when its inputs changed, unless --force; the others keep their executed copy)")
     ap.add_argument("--no-execute", action="store_true", help="reuse executed copies; only rebuild the HTML")
     ap.add_argument("--force", action="store_true", help="execute every chapter, also those whose stamp is fresh")
     ap.add_argument("--jobs", type=int, default=int(os.environ.get("BOOK_JOBS", "2")),
