@@ -24,9 +24,12 @@ book: $(STAMP)
 	$(MAKE) --no-print-directory book-check
 
 ## The browser checks alone, on the book already built. Without Chromium or Node they say so loudly.
+## The page check (Chromium) and the JupyterLab widget test (mostly its kernel) run side by side, one
+## core each; either failing fails the target.
 book-check: browser
-	$(PY) book/check.py --if-available
-	$(PY) book/lab.py --check --if-available
+	@$(PY) book/lab.py --check --if-available & lab=$$!; \
+	$(PY) book/check.py --if-available; rc=$$?; \
+	wait $$lab || rc=1; exit $$rc
 
 ## JupyterLab on the project's kernel with every chapter open, on 127.0.0.1 only ($$LAB_PORT, default 8888).
 lab: $(STAMP)

@@ -41,6 +41,9 @@ PLOTLYJS = "_static/vendor/plotly.min.js"
 #: Longest a single cell may run, s (full-mode fits and closed loops have cells of many minutes; a missed
 #: wake-up no longer waits for it, so a generous value costs nothing).
 CELL_TIMEOUT = {"fast": 1200, "full": 3600}
+#: Full-mode seconds known from a fresh clone (issue 25: Ch. 3.3 took 689 of the 1,730 s), so that a first
+#: build starts the longest chapter first; afterwards the timings of the machine's own last run decide.
+PRIOR_SECONDS = {"ch3_3_soft_arm": 689.0}
 #: Stamps and timings of the executed chapters (book/chapters.py).
 CACHE = BOOK / "_build" / ".cache"
 
@@ -367,6 +370,7 @@ def main() -> int:
                                 shared_dependencies(), cache_dir=CACHE, cwd=NOTEBOOKS,
                                 cell_timeout=CELL_TIMEOUT["fast" if args.fast else "full"],
                                 mode="fast" if args.fast else "full", jobs=args.jobs, force=args.force,
+                                prior={} if args.fast else PRIOR_SECONDS,
                                 after=lambda ch: _hide_injected_parameters(ch.output),
                                 env={"PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT),
                                                                                  os.environ.get("PYTHONPATH")]))})

@@ -134,7 +134,8 @@ def _say(text: str) -> None:
 def run_chapters(chapters: Sequence[Chapter], parameters: Mapping, shared: Mapping[str, Sequence[Path]], *,
                  cache_dir: Path, cwd: Path, cell_timeout: float, mode: str, jobs: int = 2, force: bool = False,
                  after: Callable[[Chapter], None] | None = None, env: Mapping[str, str] | None = None,
-                 heartbeat: float | None = None, worker: Sequence[str] | None = None) -> list[Outcome]:
+                 heartbeat: float | None = None, worker: Sequence[str] | None = None,
+                 prior: Mapping[str, float] | None = None) -> list[Outcome]:
     """Execute the stale ``chapters`` (all with ``force``), ``jobs`` at a time; the fresh ones are kept.
 
     Parameters
@@ -166,6 +167,8 @@ def run_chapters(chapters: Sequence[Chapter], parameters: Mapping, shared: Mappi
         Seconds between "still on cell" lines (default: ``book/_notebooks.py``'s).
     worker : sequence of str, optional
         Command that executes one notebook, taking ``book/_notebooks.py``'s arguments (default: that script).
+    prior : mapping of str to float, optional
+        Seconds a chapter is known to take, for the order of chapters without a timing of their own here.
 
     Returns
     -------
@@ -190,7 +193,8 @@ def run_chapters(chapters: Sequence[Chapter], parameters: Mapping, shared: Mappi
 
     def last(name: str) -> dict:
         return cache.get(name, {}).get("timings", {}).get(mode, {})
-    todo.sort(key=lambda t: -float(last(t[0].name).get("seconds", 0.0)))   # longest first (unknown: as listed)
+    prior = dict(prior or {})
+    todo.sort(key=lambda t: -float(last(t[0].name).get("seconds", prior.get(t[0].name, 0.0))))   # longest first
     work_env = {**os.environ, **BLAS_ENV, **(env or {})}
     running: dict[str, tuple[subprocess.Popen, Chapter, dict, float]] = {}
     t_all = time.monotonic()

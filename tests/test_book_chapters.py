@@ -190,3 +190,13 @@ def test_the_build_digests_the_package_the_data_and_the_environment():
 
     assert sorted(p.name for p in shared["data"]) == sorted(FILES)
     assert os.environ.get("OMP_NUM_THREADS") is None or chapters.BLAS_ENV["OMP_NUM_THREADS"] == "1"
+
+
+def test_the_longest_known_chapter_starts_first(tree, capfd):
+    root, chs, run = tree
+    got = chapters.run_chapters(chs, {"RESULTS_DIR": str(root / "results"), "TAG": "x"}, {}, cache_dir=root / "cache",
+                                cwd=root, cell_timeout=60, mode="fast", jobs=1, prior={"c": 600.0, "b": 30.0},
+                                worker=[sys.executable, str(root / "fake_worker.py")])
+    assert [o.status for o in got] == ["executed"] * 3
+    starts = [line.split()[2] for line in capfd.readouterr().out.splitlines() if line.startswith("[book] start ")]
+    assert starts == ["c", "b", "a"]                     # by the prior; without one, in the listed order
