@@ -2,6 +2,7 @@
 issue 13 row 18; the rows themselves are in test_fault_injection.py)."""
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 
@@ -54,7 +55,7 @@ def test_missing_file_and_existing_output(tmp_path, caplog):
     out.write_bytes(b"")
     caplog.clear()
     assert main(["collect", _cfg(tmp_path, SIM.format(out=out.as_posix())), "--no-progress"]) == EXIT_CONFIG
-    assert "use --overwrite" in caplog.text and "overwrite=True" not in caplog.text
+    assert "(--overwrite) to replace it" in caplog.text and "overwrite=True" not in caplog.text
     caplog.clear()
     assert main(["collect", _cfg(tmp_path, SIM.format(out=(tmp_path / "o.json").as_posix()))]) == EXIT_CONFIG
     assert "not ending in .json" in caplog.text
@@ -155,7 +156,8 @@ def test_collect_fit_evaluate_run_through_the_cli_on_the_simulated_rig(tmp_path,
     assert main(["fit", str(tmp_path / "c.sqlite"), "--realization", "linear", "--degree", "1", "--delays", "1",
                  "-o", str(model)]) == 0
     fit_out = capsys.readouterr().out
-    assert "val_error" in fit_out and "rank" in fit_out and model.exists()
+    assert "validation error" in fit_out and "rank" in fit_out and model.exists()
+    assert re.search(r"^Ts +0.05 s \(20 Hz\)$", fit_out, re.M), fit_out        # Ts in s (ThreeLinkArm)
     assert main(["fit", str(tmp_path / "c.sqlite"), "-o", str(model)]) == EXIT_CONFIG     # exists: --overwrite
     assert main(["evaluate", str(model), str(tmp_path / "c.sqlite"), "--train", str(tmp_path / "c.sqlite"),
                  "--figure", str(tmp_path / "roll.png")]) == 0

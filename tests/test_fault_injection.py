@@ -26,10 +26,11 @@ from softkoop.hardware import (ControlLoop, FakeClock, FakeFirmware, FakeNatNetS
                                LoopStatus, MonotonicClock, NatNetSource, PlantEmulator, PressureCalibration,
                                Recorder, SerialRegulator, SimRig, build_rig, read_recording)
 from softkoop.hardware.fake_natnet import encode_frame
+from softkoop.mpc import ControllerBase
 from softkoop.systems import FirstOrderLag
 
 
-class Scripted:
+class Scripted(ControllerBase):
     """A Controller whose answer at call ``i`` is ``answers(i)``: a result, or an exception to raise."""
 
     horizon, n_inputs = 3, 2
@@ -151,7 +152,8 @@ HUNG = textwrap.dedent("""
     from types import SimpleNamespace
     from softkoop.hardware import ControlLoop, FakeClock, LoopSettings, SimRig
     from softkoop.systems import FirstOrderLag
-    class Hung:
+    from softkoop.mpc import ControllerBase
+    class Hung(ControllerBase):
         horizon, n_inputs = 1, 2
         def reset(self, u_init=None): pass
         def observe_applied(self, u): pass
@@ -230,8 +232,9 @@ def test_row3_a_clean_run_is_completed_without_faults():
 def test_row3_the_cli_exit_status_tells_a_run_with_faults_from_a_clean_one(tmp_path, model_file, monkeypatch,
                                                                            caplog, once):
     import softkoop.cli as cli
+    import softkoop.cli._run as cli_run
 
-    build = cli._controller
+    build = cli_run._controller
 
     def one_bad_answer(c, model, cal):                   # the run's K-MPC, with its 5th answer spoiled
         ctrl = build(c, model, cal)
@@ -247,7 +250,7 @@ def test_row3_the_cli_exit_status_tells_a_run_with_faults_from_a_clean_one(tmp_p
         ctrl.step = spoiled
         return ctrl
 
-    monkeypatch.setattr(cli, "_controller", one_bad_answer)
+    monkeypatch.setattr(cli_run, "_controller", one_bad_answer)
     np.save(tmp_path / "ref.npy", np.zeros((50, 6)))
     cfg = tmp_path / "run.toml"
     cfg.write_text(RUN.format(loop="", model=model_file.as_posix(), ref=(tmp_path / "ref.npy").as_posix(),
@@ -335,7 +338,7 @@ def test_row9_a_pose_outside_the_workspace_is_invalid(natnet):
 
 
 # -- row 12: the command path -------------------------------------------------------------------------------------
-class Hold3V:
+class Hold3V(ControllerBase):
     horizon, n_inputs = 1, 2
 
     def reset(self, u_init=None):
@@ -398,7 +401,8 @@ def test_row16_sigterm_and_sighup_zero_the_outputs_from_the_host(tmp_path, sig, 
                     proc.wait(timeout=10)
                 err = proc.stderr.read()
                 proc.stderr.close()
-            time.sleep(0.8)
+            time.sleep(0.8)    # zero from the host within 2 ms of the signal (measured beside a CPU hog); on a
+            wait_for(lambda: fw.time_of_zero_after(t_sig) is not None, 5.0)   # loaded host this thread may run late
             t_zero = fw.time_of_zero_after(t_sig)
         finally:
             emu.stop()

@@ -1,4 +1,4 @@
-"""softkoop.analysis.plotting: the book's one matplotlib style."""
+"""softkoop.report.plotting: the book's one matplotlib style."""
 import matplotlib
 
 matplotlib.use("Agg")
@@ -8,7 +8,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from softkoop.analysis.plotting import BOOK_STYLE, MAX_WIDTH_IN, book_style, mark_lines, plot_channels  # noqa: E402
+from softkoop.report.plotting import BOOK_STYLE, MAX_WIDTH_IN, book_style, mark_lines, plot_channels  # noqa: E402
 
 
 def test_text_is_readable_at_the_book_width():
@@ -57,7 +57,7 @@ def test_plot_channels_labels_every_column_and_checks_shapes():
 def test_use_book_style_prints_warnings_without_file_paths(monkeypatch):
     import warnings
 
-    from softkoop.analysis.plotting import short_warning, use_book_style
+    from softkoop.report.plotting import short_warning, use_book_style
 
     monkeypatch.setattr(warnings, "formatwarning", warnings.formatwarning)    # restored after the test
     assert "/work/x.py:3" in warnings.formatwarning("radius 1.02", RuntimeWarning, "/work/x.py", 3)

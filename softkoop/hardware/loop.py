@@ -16,7 +16,10 @@ raised, or the device's own watchdog zeroed the outputs
 (:data:`~softkoop.hardware.settings.COMPLETION_FAULTS`); overruns alone leave it
 ``COMPLETED`` (a loaded host overruns once in a while, and the shifted plan is the designed answer)
 and are counted in the report and its message. A :class:`~softkoop.hardware.Watchdog` zeroes the
-pressures when the heartbeat or the measurements go stale. ``safe_state()`` is called in
+pressures when the heartbeat or the measurements go stale. A jump of the loop's clock or of the
+wall clock between two ticks (:class:`~softkoop.hardware.clock.ClockGuard`) stops the run with
+``CLOCK_JUMP`` (no periods are skipped on its account), and a row that cannot be recorded (disk
+full, I/O error) with ``STORAGE_ERROR``; the rows before it are kept. ``safe_state()`` is called in
 ``finally``: after every run, on every exception and on SIGINT (``KeyboardInterrupt``; the CLI
 turns SIGTERM and SIGHUP into one too).
 
@@ -38,11 +41,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .._validation import as_matrix, check_int, check_positive
+from ..data.timing import loop_rate
+from ..data.tracking import window
 from ..mpc.protocol import check_controller
 from ._plan import Plan, check_result
 from ._threads import DaemonWorker, close_quietly
-from .clock import MonotonicClock
+from .clock import ClockGuard, MonotonicClock
 from .interfaces import HardwareFault
+from .recording import StorageError
 from .safety import Fault, SafetyFilter
 from .settings import COMPLETION_FAULTS, PERSISTENT, LoopReport, LoopSettings, LoopStatus
 from .watchdog import Watchdog
@@ -87,8 +93,10 @@ class ControlLoop:
 
     Parameters
     ----------
-    rate : float
-        Loop rate in Hz (12 Hz in the thesis's experiments, Ch. 4.3 and 5.3).
+    rate : float or None
+        Loop rate in Hz (12 Hz in the thesis's experiments, Ch. 4.3 and 5.3); ``None`` takes
+        ``1 / controller.Ts`` (the model's ``Ts_``). A rate whose period differs from a
+        controller's ``Ts`` by more than 1 % raises :class:`softkoop.data.SampleTimeError`.
     output : PressureOutput
     source : PoseSource
     controller : Controller
@@ -105,11 +113,11 @@ class ControlLoop:
         Default: the output calibration's limits and ``settings.max_slew``.
     """
 
-    def __init__(self, rate: float, output, source, controller, recorder=None, clock=None, *,
+    def __init__(self, rate: float | None, output, source, controller, recorder=None, clock=None, *,
                  reference=None, settings: LoopSettings | None = None, safety: SafetyFilter | None = None):
-        self.rate = check_positive("rate", rate)
-        self.period = 1.0 / self.rate
         self.controller = check_controller(controller)
+        self.rate = loop_rate(rate, (f"{type(controller).__name__}.Ts", controller.Ts))
+        self.period = 1.0 / self.rate
         self.output, self.source, self.recorder = output, source, recorder
         self.clock = MonotonicClock() if clock is None else clock
         self.settings = s = LoopSettings() if settings is None else settings
@@ -124,6 +132,7 @@ class ControlLoop:
         self.reference = reference
         self.watchdog = Watchdog(output, source, self.clock, s.heartbeat_timeout * self.period,
                                  s.max_age * self.period)
+        self._clocks = ClockGuard(self.clock, s.max_clock_jump * self.period)
         self._worker: DaemonWorker | None = None
         self._pending: tuple[cf.Future, int] | None = None
         self._opened = False
@@ -154,8 +163,7 @@ class ControlLoop:
             return None
         if callable(ref):
             return ref(k, self.horizon)
-        idx = np.clip(np.arange(k + 1, k + 1 + self.horizon), 0, ref.shape[0] - 1)
-        return ref[idx]
+        return window(ref, k, self.horizon)
 
     def _measurement(self, now: float):
         m = self.source.latest()
@@ -261,10 +269,13 @@ class ControlLoop:
         s, T = self.settings, self.period
         deadline = t0 + k * T
         self.clock.sleep_until(deadline)
-        now = self.clock.now()
+        now, wall, jump = self._clocks.read()
         late = now - deadline
         fault, skipped = Fault.NONE, 0
-        if late > s.miss_tolerance * T:
+        if jump:                            # never skip periods on a clock that cannot be trusted
+            fault |= Fault.CLOCK_JUMP
+            message = f"stopped by CLOCK_JUMP at tick {k}: {jump}"
+        elif late > s.miss_tolerance * T:
             fault |= Fault.DEADLINE_MISS
             run.misses += 1
             run.consec_miss += 1
@@ -290,7 +301,9 @@ class ControlLoop:
         applied = safe.applied
         run.consec_err = run.consec_err + 1 if fault & PERSISTENT else 0
         stopping = Fault.NONE
-        if run.consec_miss >= s.max_consecutive_misses:
+        if jump:
+            stopping = Fault.CLOCK_JUMP
+        elif run.consec_miss >= s.max_consecutive_misses:
             stopping = Fault.TOO_MANY_MISSES
         elif run.consec_bad >= s.max_bad_measurements:
             stopping = mfault
@@ -301,7 +314,7 @@ class ControlLoop:
         def record(bits):
             if self.recorder is not None:
                 self.recorder.append({
-                    "seq": self.seq, "t_mono": now, "t_wall": time.time(), "deadline": deadline,
+                    "seq": self.seq, "t_mono": now, "t_wall": wall, "deadline": deadline,
                     "lateness": late, "skipped": skipped, "meas_age": age,
                     "frame": None if m is None else m.frame, "miss": int(bool(bits & Fault.DEADLINE_MISS)),
                     "fault": int(bits), "solve_time": solve_time, "status": ctrl_status,
@@ -326,7 +339,13 @@ class ControlLoop:
             run.counts.update(f.name for f in Fault if f and f in fault)
             run.lateness.append(late)
             run.solve_times.append(solve_time)
-            record(fault)
+            try:
+                record(fault)
+            except (StorageError, OSError) as exc:      # disk full, I/O error: stop, earlier rows kept
+                log.error("%s", exc)
+                stopping, fault = stopping | Fault.STORAGE_ERROR, fault | Fault.STORAGE_ERROR
+                run.counts["STORAGE_ERROR"] += 1
+                message = f"stopped by STORAGE_ERROR at tick {k}: {exc}"
         except KeyboardInterrupt:
             if not recorded:                  # the command may have reached the device: keep its row
                 record(fault | Fault.INTERRUPTED)
@@ -367,6 +386,7 @@ class ControlLoop:
             if self.settings.watchdog_thread:
                 self.watchdog.start()
             t0, k = self.clock.now(), 0
+            self._clocks.reset()
             while k < n_ticks:
                 k, stopping, message, fault, m, applied, skipped = self._tick(k, t0, run, message)
                 if on_tick is not None:

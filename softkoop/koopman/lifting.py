@@ -21,16 +21,19 @@ small API, the :class:`Lift` protocol:
 """
 from __future__ import annotations
 
+import functools
+import importlib
 from itertools import combinations_with_replacement
 from math import comb
 from typing import Any, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
-from .._validation import as_array, as_matrix, check_int
+from .._moved import moved_names
+from .._validation import as_array, as_matrix, as_samples, check_int
 
-__all__ = ["Lift", "LiftSizeError", "MAX_FEATURES", "Monomials", "ReducedLift", "ProjectedLift", "svd_reduce",
-           "pca_projection", "n_monomials", "chunk_rows", "lift_from_dict", "register_lift"]
+__all__ = ["Lift", "LiftSizeError", "MAX_FEATURES", "Monomials", "n_monomials", "chunk_rows", "lift_from_dict",
+           "register_lift", "LIFT_MODULES"]
 
 #: Largest number of features a lift may have (checked before any table is built): about
 #: 100 MB of exponent table at 100 variables; the thesis's largest basis has 1,008 (5.21).
@@ -78,9 +81,15 @@ class Lift(Protocol):
 _LIFT_TYPES: dict[str, Any] = {}
 
 
+#: Modules whose registered lifts a saved definition may name; :func:`lift_from_dict` imports only these.
+LIFT_MODULES = ("softkoop.koopman.lifting", "softkoop.koopman.reduction", "softkoop.loads.lifting")
+
+
 def register_lift(cls: type) -> type:
-    """Class decorator: make ``cls`` rebuildable by :func:`lift_from_dict` (``cls.from_dict(d)``)."""
+    """Class decorator: make ``cls`` rebuildable by :func:`lift_from_dict`; ``to_dict`` names its module."""
     _LIFT_TYPES[cls.__name__] = cls
+    to_dict = cls.to_dict
+    cls.to_dict = functools.wraps(to_dict)(lambda self: {**to_dict(self), "module": cls.__module__})
     return cls
 
 
@@ -101,20 +110,6 @@ def chunk_rows(n_features: int, budget_bytes: int = 1 << 25) -> int:
 def n_monomials(n_vars: int, degree: int) -> int:
     """Number of monomials in ``n_vars`` variables of total degree <= ``degree``: (n+rho)!/(n! rho!)."""
     return comb(n_vars + degree, degree)
-
-
-def _as_samples(name: str, X: Any, n_vars: int) -> tuple[np.ndarray, bool]:
-    if isinstance(X, np.ndarray) and X.shape == (n_vars,) and X.dtype == np.float64:
-        if not np.isfinite(X).all():
-            raise ValueError(f"{name}: expected finite values, received {int(np.sum(~np.isfinite(X)))} "
-                             "NaN or infinite entries")
-        return X[None, :], True  # the per-step path of a controller: no conversion needed
-    if np.iscomplexobj(X):
-        raise TypeError(f"{name}: expected real values, received a complex array")
-    arr = np.asarray(X, dtype=float)
-    single = arr.ndim == 1
-    arr = as_matrix(name, arr[None, :] if single else arr, cols=n_vars)
-    return arr, single
 
 
 @register_lift
@@ -269,7 +264,7 @@ class Monomials:
     def __call__(self, X: Any) -> np.ndarray:
         """Evaluate the basis: ``(k, n_vars) -> (k, n_features)`` (or 1-D in, 1-D out)."""
         self._require_bound()
-        X, single = _as_samples("X", X, self.n_vars)
+        X, single = as_samples("X", X, self.n_vars)
         if single:
             return self._one_sample(X[0])
         Zt = self._normalized_features(X)
@@ -283,7 +278,7 @@ class Monomials:
         one contiguous multiply). ``out`` needs unit-stride rows (a row slice of a larger buffer
         will do). Returns ``out``."""
         self._require_bound()
-        X, _ = _as_samples("X", X, self.n_vars)
+        X, _ = as_samples("X", X, self.n_vars)
         if out.shape != (self.n_features, X.shape[0]) or out.strides[1] != out.itemsize:
             raise ValueError(f"out: expected a float array of shape ({self.n_features}, {X.shape[0]}) with "
                              f"unit-stride rows, received shape {out.shape}, strides {out.strides}")
@@ -321,7 +316,7 @@ class Monomials:
     def jacobian(self, X: Any) -> np.ndarray:
         """Analytic d(psi)/dx: ``(n_vars,) -> (n_features, n_vars)`` or batched ``(k, N, n_vars)``."""
         self._require_bound()
-        X, single = _as_samples("X", X, self.n_vars)
+        X, single = as_samples("X", X, self.n_vars)
         Zn = self._normalized_features(X).T
         rows, cols, low, coef = self._jac
         J = np.zeros((X.shape[0], self.n_features, self.n_vars))
@@ -369,8 +364,18 @@ def lift_from_dict(d: dict) -> Any:
     """
     if not isinstance(d, dict):
         raise TypeError(f"d: expected a lift definition (dict), received {type(d).__name__}")
-    kind = d.get("type")
+    kind, module = d.get("type"), d.get("module")
     cls = _LIFT_TYPES.get(kind) if isinstance(kind, str) else None
+    if isinstance(kind, str) and (cls is None or module not in (None, cls.__module__)):
+        if module is not None and module not in LIFT_MODULES:
+            raise ValueError(f"d['module']: expected one of {list(LIFT_MODULES)}, received {module!r}")
+        for name in (module,) if module is not None else LIFT_MODULES:
+            importlib.import_module(name)
+            cls = _LIFT_TYPES.get(kind)
+            if cls is not None and cls.__module__ == name:
+                break
+        else:
+            cls = None
     if cls is None:
         raise ValueError(f"d['type']: expected one of {sorted(_LIFT_TYPES)}, received {kind!r}")
     try:
@@ -379,4 +384,4 @@ def lift_from_dict(d: dict) -> Any:
         raise ValueError(f"d: expected the key {exc.args[0]!r} in a {kind} definition, received keys {sorted(d)}") from exc
 
 
-from .reduction import ProjectedLift, ReducedLift, pca_projection, svd_reduce  # noqa: E402  (they build on Monomials)
+__getattr__ = moved_names(__name__)  # svd_reduce & co. moved to .reduction: the error names it

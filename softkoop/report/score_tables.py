@@ -1,4 +1,4 @@
-"""Chapter tables built on :func:`softkoop.analysis.tables.results_table` (the book's one table helper).
+"""Chapter tables built on :func:`softkoop.report.tables.results_table` (the book's one table helper).
 
 * :func:`nrmse_table`: NRMSE (3.67-3.68) per output of several scored models (Table 3.3), the thesis's
   values under ours where it has them; failed fits and diverged predictions are said in words.
@@ -28,7 +28,7 @@ def nrmse_table(scores: Mapping[str, Any], n_outputs: int, *, thesis: Mapping[st
 
     Parameters
     ----------
-    scores : mapping ``name -> ModelScore``
+    scores : mapping ``name -> Score``
         From :func:`softkoop.analysis.evaluation.compare_models`.
     n_outputs : int
         Outputs shown (``y_1 .. y_n``).
@@ -62,7 +62,8 @@ def nrmse_table(scores: Mapping[str, Any], n_outputs: int, *, thesis: Mapping[st
 def grid_table(values: Mapping[str, Sequence[Any]], columns: Sequence[str], *, unit: str = "",
                row_label: str = "model", thesis: Mapping[str, Sequence[Any]] | None = None,
                summary: bool = False, ddof: int = 0, extra: Mapping[str, Mapping[str, Any]] | None = None,
-               fmt: str | None = ".2f", caption: str | None = None) -> Table:
+               fmt: str | None = ".2f", caption: str | None = None,
+               weights: Sequence[float] | None = None) -> Table:
     """A table of one value per (row, condition), thesis values under ours.
 
     Parameters
@@ -78,13 +79,16 @@ def grid_table(values: Mapping[str, Sequence[Any]], columns: Sequence[str], *, u
         ``None`` entries are left out.
     summary : bool
         Add the mean and standard deviation (``ddof``) over the columns.
+    weights : sequence of float, optional
+        Weights of the columns in the summary's mean (e.g. the periods of Table 4.1, whose "Avg." is
+        time-weighted); default equal.
     extra : mapping ``column label -> {row name -> value}``, optional
         Further columns after the grid (e.g. the online time per step); values may be ``Cell``.
     fmt : str, optional
         Format spec of the values (``None``: three significant digits).
     """
     keys = [f"c{j}" for j in range(len(columns))] + (["avg", "std"] if summary else [])
-    labels = list(columns) + (["avg", "std"] if summary else [])
+    labels = list(columns) + ([("time-weighted avg" if weights is not None else "avg"), "std"] if summary else [])
     rows = []
     for name, v in values.items():
         v = list(v)
@@ -93,7 +97,7 @@ def grid_table(values: Mapping[str, Sequence[Any]], columns: Sequence[str], *, u
         if summary:
             arr = np.asarray(v, dtype=float)
             with np.errstate(invalid="ignore"):
-                v += [float(np.mean(arr)), float(np.std(arr, ddof=ddof))]
+                v += [float(np.average(arr, weights=weights)), float(np.std(arr, ddof=ddof))]
         th = (thesis or {}).get(name)
         if th is not None and len(th) != len(keys):
             raise ValueError(f"thesis[{name!r}]: expected {len(keys)} values, received {len(th)}")

@@ -89,7 +89,7 @@ def use_book_style(formats: Sequence[str] = ("svg",)) -> None:
 
     Examples
     --------
-    >>> from softkoop.analysis.plotting import use_book_style
+    >>> from softkoop.report.plotting import use_book_style
     >>> use_book_style()
     >>> import matplotlib as mpl
     >>> mpl.rcParams["svg.fonttype"]

@@ -1,4 +1,4 @@
-"""The book's kernel-free interactive figures, built on :mod:`softkoop.analysis.interactive`.
+"""The book's kernel-free interactive figures, built on :mod:`softkoop.report.interactive`.
 
 =============================  ===========================================================
 :func:`zonotope_explorer`      Ch. 2: force zonotope (2.23) against fiber angles and state
@@ -7,7 +7,7 @@
 :func:`lasso_slider`           Ch. 4.3: Fig. 4.5 sweep with the sparsity of A-hat per lambda
 =============================  ===========================================================
 
-Every builder returns a :class:`~softkoop.analysis.interactive.StaticFigure` (display it as a cell
+Every builder returns a :class:`~softkoop.report.interactive.StaticFigure` (display it as a cell
 output); its width follows the text column (no figure is wider than the page), its height is fixed. Units: the zonotope in N and mN m, positions as given by the caller.
 """
 from __future__ import annotations

@@ -18,6 +18,8 @@ import numbers
 from dataclasses import dataclass, field
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
+from ..analysis.results import ratio
+
 __all__ = ["Column", "Cell", "Table", "results_table", "claims_table", "format_value", "ratio",
            "verdict_cell", "VERDICTS", "FLAG_FACTOR"]
 
@@ -40,8 +42,8 @@ def format_value(v: Any, digits: int = 3) -> str:
 
     Parameters
     ----------
-    v : float, int, bool, str or None
-        The value. Floats get ``digits`` significant digits (never fewer than the integer part
+    v : float, int, bool, str, mapping or None
+        The value (a mapping, e.g. a ranking's name -> value, is shown smallest first). Floats get ``digits`` significant digits (never fewer than the integer part
         needs); very small or large magnitudes use ``a·10ⁿ``; ``None`` is ``–``.
     digits : int, default 3
         Significant digits of a float.
@@ -59,6 +61,9 @@ def format_value(v: Any, digits: int = 3) -> str:
         return "–"
     if isinstance(v, bool):
         return "yes" if v else "no"
+    if isinstance(v, Mapping):
+        order = sorted(v.items(), key=lambda kv: float(kv[1]) if _is_number(kv[1]) else math.inf)
+        return "; ".join(f"{k} {format_value(x, digits)}" for k, x in order)
     if hasattr(v, "item") and callable(v.item) and not isinstance(v, str):
         try:
             v = v.item()                       # numpy scalar
@@ -83,16 +88,6 @@ def format_value(v: Any, digits: int = 3) -> str:
             text = f"{mant}·10{str(int(exp)).translate(_SUPERSCRIPT)}"
         return text.replace("-", "−")
     return str(v)
-
-
-def ratio(ours: Any, thesis: Any) -> float | None:
-    """``ours / thesis`` when both are finite numbers and ``thesis`` is not zero, else ``None``."""
-    if not (_is_number(ours) and _is_number(thesis)):
-        return None
-    ours, thesis = float(ours), float(thesis)
-    if thesis == 0 or not (math.isfinite(ours) and math.isfinite(thesis)):
-        return None
-    return ours / thesis
 
 
 @dataclass(frozen=True)
