@@ -1,8 +1,8 @@
 """One figure style for the whole book: SVG, readable fonts, curves that stay apart.
 
 Call :func:`use_book_style` once at the top of a notebook (it also prints warnings as one line,
-``Category: message``, without the machine's file paths: :func:`short_warning`). Figures are then SVG (sharp at any zoom),
-sized for the book's text column (about 780 px): the default figure is 7 in wide, which the
+``Category: message``, without the machine's file paths: :func:`short_warning`). Figures are then SVG
+(sharp at any zoom), sized for the book's text column (about 780 px): the default figure is 7 in wide, which the
 browser shows at its natural size (1 pt = 1.33 px), so 10 pt tick labels are 10 pt on screen. Wider
 figures are shrunk to the column; keep them at most :data:`MAX_WIDTH_IN` inches so that text stays at
 least 9 pt on screen.
