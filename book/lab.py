@@ -207,7 +207,8 @@ def main(argv: list[str] | None = None) -> int:
     token = os.environ.get("LAB_TOKEN") or secrets.token_hex(16)
     print(f"[lab] JupyterLab on http://127.0.0.1:{port}/lab?token={token} (loopback only; Ctrl-C stops it)",
           flush=True)
-    return subprocess.call(lab_command(NOTEBOOKS, port, token=token, workspaces=workspaces), env=kernel_env())
+    cmd = lab_command(NOTEBOOKS, port, token=token, workspaces=workspaces)
+    os.execve(cmd[0], cmd, kernel_env())      # this process becomes the server: Ctrl-C or a kill stops it
 
 
 if __name__ == "__main__":
