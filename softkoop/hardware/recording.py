@@ -112,6 +112,8 @@ class Recorder:
     synchronous : {"NORMAL", "FULL"}, default "NORMAL"
     overwrite : bool, default False
 
+    Notes
+    -----
     The writer holds a lock on the database file from before it replaces anything until
     :meth:`close`: a second writer (another process, or another ``Recorder`` of this one) gets
     :class:`~softkoop.hardware.locks.ResourceBusy` and never deletes or truncates the file, even with

@@ -69,6 +69,8 @@ class SerialRegulator:
     allow_url : bool, default False
         Accept a pyserial URL as ``port`` (emulators and tests).
 
+    Notes
+    -----
     The port is opened exclusively (pyserial's ``exclusive=True`` and a lock file, see
     :mod:`.locks`): a second owner, in this process or another, gets :class:`ResourceBusy`.
     """
