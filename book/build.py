@@ -41,6 +41,9 @@ PLOTLYJS = "_static/vendor/plotly.min.js"
 #: Longest a single cell may run, s (full-mode fits and closed loops have cells of many minutes; a missed
 #: wake-up no longer waits for it, so a generous value costs nothing).
 CELL_TIMEOUT = {"fast": 1200, "full": 3600}
+#: Full-mode seconds known from a fresh clone (issue 25: Ch. 3.3 took 689 of the 1,730 s), so that a first
+#: build starts the longest chapter first; afterwards the timings of the machine's own last run decide.
+PRIOR_SECONDS = {"ch3_3_soft_arm": 689.0}
 #: Stamps and timings of the executed chapters (book/chapters.py).
 CACHE = BOOK / "_build" / ".cache"
 
@@ -64,15 +67,17 @@ def toc_files() -> list[str]:
 
 
 def _hide_injected_parameters(path: Path) -> None:
-    """The cell papermill injects (machine paths) is not shown in the book."""
-    import nbformat
-
-    nb = nbformat.read(path, as_version=4)
-    for cell in nb.cells:
-        tags = cell.metadata.get("tags", [])
+    """The cell papermill injects (machine paths) is not shown in the book (plain JSON: nbformat's
+    validation of a notebook with many outputs takes seconds)."""
+    nb = json.loads(path.read_text())
+    changed = False
+    for cell in nb["cells"]:
+        tags = cell.setdefault("metadata", {}).setdefault("tags", [])
         if "injected-parameters" in tags and "remove-cell" not in tags:
-            cell.metadata["tags"] = tags + ["remove-cell"]
-    nbformat.write(nb, path)
+            tags.append("remove-cell")
+            changed = True
+    if changed:
+        path.write_text(json.dumps(nb, indent=1, ensure_ascii=False) + "\n")
 
 
 def _headings(name: str) -> list[tuple[int, str]]:
@@ -133,6 +138,18 @@ def scorecard_links(names: list[str]):
                     return f"{chapter}.html#{anchor}"
         return None
     return titles, link
+
+
+#: Where the scorecard's verdict filter and fold buttons go (``_static/softkoop-scorecard.js`` fills it).
+SCORECARD_CONTROLS = '<div class="sk-scorecard-controls" role="toolbar" aria-label="scorecard filter"></div>'
+
+
+def scorecard_page(markdown: str) -> str:
+    """The scorecard page with its controls above the first chapter section (one foldable ``##`` each)."""
+    head, sep, rest = markdown.partition("\n## ")
+    if not sep:
+        return markdown
+    return f"{head}\n{SCORECARD_CONTROLS}\n\n## {rest}"
 
 
 def thesis_index_page() -> str:
@@ -315,8 +332,8 @@ def _short(stem: str) -> str:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fast", action="store_true", help="execute notebooks in their fast mode (a quick look)")
-    ap.add_argument("--only", nargs="*", default=None, help="execute only these notebooks (others keep their "
-                    "previous executed copy)")
+    ap.add_argument("--only", nargs="*", default=None, help="consider only these notebooks (each still runs only "
+                    "when its inputs changed, unless --force; the others keep their executed copy)")
     ap.add_argument("--no-execute", action="store_true", help="reuse executed copies; only rebuild the HTML")
     ap.add_argument("--force", action="store_true", help="execute every chapter, also those whose stamp is fresh")
     ap.add_argument("--jobs", type=int, default=int(os.environ.get("BOOK_JOBS", "2")),
@@ -353,6 +370,7 @@ def main() -> int:
                                 shared_dependencies(), cache_dir=CACHE, cwd=NOTEBOOKS,
                                 cell_timeout=CELL_TIMEOUT["fast" if args.fast else "full"],
                                 mode="fast" if args.fast else "full", jobs=args.jobs, force=args.force,
+                                prior={} if args.fast else PRIOR_SECONDS,
                                 after=lambda ch: _hide_injected_parameters(ch.output),
                                 env={"PYTHONPATH": os.pathsep.join(filter(None, [str(ROOT),
                                                                                  os.environ.get("PYTHONPATH")]))})
@@ -378,7 +396,7 @@ def main() -> int:
     write_if_changed(BOOK / "performance.md", performance_page(RESULTS))   # the committed bench_*.json, also with --fast
     files = [f for f in sorted(results_dir.glob("*.json")) if f.stem in present]   # not bench_*.json
     titles, link = scorecard_links([f.stem for f in files])
-    write_if_changed(BOOK / "scorecard.md", scorecard_markdown(files, titles=titles, link=link))
+    write_if_changed(BOOK / "scorecard.md", scorecard_page(scorecard_markdown(files, titles=titles, link=link)))
     cmd = [str(Path(sys.executable).parent / "jupyter-book"), "build", str(BOOK), "-W", "--keep-going"]
     print("[book]", " ".join(cmd), flush=True)
     rc = subprocess.call(cmd)

@@ -60,11 +60,24 @@ def _rec(**kw):
     ({"controls": [{"figure": 0, "kind": "slider", "index": 0, "steps": 3, "changed": 1, "unchanged": ["b"],
                     "errors": []}]}, "1 steps change nothing"),
     ({"broken_anchors": ["x.html#y"]}, "links to a missing section"),
-    ({"machine_paths": ["/work/main/results/ch2.json"]}, "machine paths in the page")])
+    ({"machine_paths": ["/work/main/results/ch2.json"]}, "machine paths in the page"),
+    ({"scorecard": {"sections": 9, "filters": {k: {"expected": 3, "shown": 3, "wrong": 0} for k in
+                                                ("all", "holds", "fails", "none", "far")} | {"fails": {
+                                                    "expected": 2, "shown": 3, "wrong": 1}},
+                    "fold_hides": True, "unfold_shows": True}}, "scorecard controls"),
+    ({"scorecard": {"sections": 9, "filters": {k: {"expected": 3, "shown": 3, "wrong": 0} for k in
+                                                ("all", "holds", "fails", "none", "far")},
+                    "fold_hides": False, "unfold_shows": True}}, "scorecard controls")])
 def test_judge_fails_a_page_for_each_problem(change, reason):
     assert check.judge(_rec()) == []
     problems = check.judge(_rec(**change))
     assert len(problems) == 1 and reason in problems[0]
+
+
+def test_a_working_scorecard_passes():
+    sc = {"sections": 9, "filters": {k: {"expected": 3, "shown": 3, "wrong": 0} for k in
+                                     ("all", "holds", "fails", "none", "far")}, "fold_hides": True, "unfold_shows": True}
+    assert check.judge(_rec(scorecard=sc)) == []
 
 
 def test_without_chromium_the_check_says_so(monkeypatch, capsys):
@@ -73,3 +86,27 @@ def test_without_chromium_the_check_says_so(monkeypatch, capsys):
     assert check.main([]) == 2
     out = capsys.readouterr().out
     assert "BROWSER CHECK NOT RUN: no Chromium" in out
+
+
+def test_a_passed_page_is_reused_only_while_its_html_static_files_and_check_are_unchanged(tmp_path, monkeypatch):
+    html, out = tmp_path / "html", tmp_path / "check"
+    (html / "_static").mkdir(parents=True)
+    out.mkdir()
+    (html / "a.html").write_text("<p>a</p>")
+    (html / "b.html").write_text("<p>b</p>")
+    (html / "_static" / "s.css").write_text("p {}")
+    monkeypatch.setattr(check, "HTML", html)
+    monkeypatch.setattr(check, "OUT", out)
+    check._static_digest.cache_clear()
+    d = {p: check.page_digest(p) for p in ("a.html", "b.html")}
+    (out / "report.json").write_text(json.dumps([
+        {"page": "a.html", "problems": [], "digest": d["a.html"]},
+        {"page": "b.html", "problems": ["1 console errors"], "digest": d["b.html"]}]))
+    assert [r["page"] for r in check.unchanged_passes(d)] == ["a.html"]          # b failed: opened again
+    (html / "a.html").write_text("<p>a, edited</p>")
+    assert check.unchanged_passes({p: check.page_digest(p) for p in d}) == []
+    (html / "a.html").write_text("<p>a</p>")
+    (html / "_static" / "s.css").write_text("p { color: red }")                   # a static file changed
+    check._static_digest.cache_clear()
+    assert check.unchanged_passes({p: check.page_digest(p) for p in d}) == []
+    check._static_digest.cache_clear()
