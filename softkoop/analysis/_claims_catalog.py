@@ -6,9 +6,22 @@ Every quote is copied exactly from the thesis's text (whitespace aside; checked 
 """
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
-__all__ = ["CLAIMS", "VALUE_SOURCES"]
+__all__ = ["Entry", "ENTRIES", "VALUE_SOURCES"]
+
+
+class Entry(NamedTuple):
+    """The fields of a :class:`~softkoop.analysis.claims.Claim`, in its order (this module is pure data
+    and imports nothing of ``claims``, which builds the Claim objects from these)."""
+
+    quote: str
+    place: str
+    source: str
+    rule: str
+    x: Any
+    by_construction: str | None
+    randomized: bool
 
 _MPC_CODE = "bruderd/UM-Matlab: Koopman/ver14-loads-4-thesis/compare_mpc_thesis.m (its saved runs)"
 _LOAD_CODE = "bruderd/UM-Matlab: Koopman/ver14-loads-4-thesis/compare_mpcloaded_thesis.m (its saved runs)"
@@ -17,9 +30,7 @@ _T41 = ("Koop. (linear)", "Koop. (nonlinear)", "State Space", "Neural Network")
 
 def _c(quote: str, place: str, rule: str, x: Any, *, source: str = "thesis text", by_construction: str | None = None,
        randomized: bool = False):
-    from .claims import Claim
-
-    return Claim(quote, place, source, rule, x, by_construction, randomized)
+    return Entry(quote, place, source, rule, x, by_construction, randomized)
 
 
 def _goal(words: str, place: str, rule: str, x: Any, *, by_construction: str | None = None):
@@ -194,8 +205,8 @@ def _build() -> dict:
     return C
 
 
-#: row id -> :class:`~softkoop.analysis.claims.Claim`.
-CLAIMS: dict = _build()
+#: row id -> :class:`Entry`.
+ENTRIES: dict = _build()
 
 #: Where the thesis values of rows without a claim come from: (id prefix, source, place), first match wins.
 VALUE_SOURCES: tuple[tuple[str, str, str], ...] = (

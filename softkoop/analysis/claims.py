@@ -35,6 +35,8 @@ import statistics
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
+from ._claims_catalog import ENTRIES
+
 __all__ = ["Claim", "RULES", "WORDINGS", "SOURCES", "MIN_SEEDS", "CLAIMS", "claim_for", "judge", "describe_test", "median_of",
            "seed_agreement"]
 
@@ -227,4 +229,6 @@ def judge(claim: Claim | Mapping, value: Any) -> bool | None:
     return _passes(rule, x, value)
 
 
-from ._claims_catalog import CLAIMS  # noqa: E402  (the catalogue builds Claim objects)
+
+#: row id -> :class:`Claim`, built from the catalogue's entries (pure data: it imports nothing of this module).
+CLAIMS: dict[str, Claim] = {k: Claim(*v) for k, v in ENTRIES.items()}
