@@ -35,8 +35,6 @@ from __future__ import annotations
 import concurrent.futures as cf
 import logging
 import time
-from collections import Counter
-from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -50,43 +48,12 @@ from .clock import ClockGuard, MonotonicClock
 from .interfaces import HardwareFault
 from .recording import StorageError
 from .safety import Fault, SafetyFilter
-from .settings import COMPLETION_FAULTS, PERSISTENT, LoopReport, LoopSettings, LoopStatus
+from .settings import PERSISTENT, LoopReport, LoopSettings, LoopStatus, _completion, _Run
 from .watchdog import Watchdog
 
 __all__ = ["LoopSettings", "LoopStatus", "LoopReport", "ControlLoop"]
 
 log = logging.getLogger(__name__)
-
-@dataclass
-class _Run:
-    """Counters of one run."""
-
-    plan: Plan
-    lateness: list = field(default_factory=list)
-    solve_times: list = field(default_factory=list)
-    counts: Counter = field(default_factory=Counter)
-    misses: int = 0
-    skipped: int = 0
-    consec_miss: int = 0
-    consec_bad: int = 0
-    consec_err: int = 0
-    consec_noack: int = 0
-    problem: str | None = None
-
-
-def _completion(run: _Run) -> tuple[LoopStatus, str]:
-    """Status and message of a run that reached its last tick (see :data:`COMPLETION_FAULTS`)."""
-    faulty = [f.name for f in Fault if f and f in COMPLETION_FAULTS]
-    counted = {n: run.counts[n] for n in faulty + ["OVERRUN"] if run.counts[n]}
-    text = ", ".join(f"{n} x{c}" for n, c in counted.items())
-    if any(run.counts[n] for n in faulty):
-        message = f"completed with faults: {text}"
-        if run.problem:
-            message += f" (last invalid answer: {run.problem})"
-        log.warning(message)
-        return LoopStatus.COMPLETED_WITH_FAULTS, message
-    return LoopStatus.COMPLETED, f"completed ({text}: the shifted previous plan applied)" if counted else "completed"
-
 
 class ControlLoop:
     """Drive ``output`` from ``source`` with ``controller`` at ``rate`` Hz.

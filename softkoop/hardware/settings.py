@@ -7,15 +7,22 @@ configuration file with ``rate``-like nonsense (``max_age = 0``, ``threaded_cont
 from __future__ import annotations
 
 import enum
+import logging
 from collections import Counter
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .._validation import check_int, check_positive
 from .safety import Fault
 
+if TYPE_CHECKING:
+    from ._plan import Plan
+
 __all__ = ["PERSISTENT", "COMPLETION_FAULTS", "LoopSettings", "LoopStatus", "LoopReport"]
+
+log = logging.getLogger("softkoop.hardware.loop")
 
 #: fault bits that count towards ``max_consecutive_errors``
 PERSISTENT = Fault.CONTROLLER_ERROR | Fault.OVERRUN | Fault.CMD_INVALID | Fault.MEAS_STALE
@@ -153,3 +160,35 @@ class LoopReport:
     lateness: np.ndarray
     solve_times: np.ndarray
     faults: Counter = field(default_factory=Counter)
+
+
+# -- the tally of one run and the status it completes with (used by ControlLoop) --------------------
+@dataclass
+class _Run:
+    """Counters of one run."""
+
+    plan: Plan
+    lateness: list = field(default_factory=list)
+    solve_times: list = field(default_factory=list)
+    counts: Counter = field(default_factory=Counter)
+    misses: int = 0
+    skipped: int = 0
+    consec_miss: int = 0
+    consec_bad: int = 0
+    consec_err: int = 0
+    consec_noack: int = 0
+    problem: str | None = None
+
+
+def _completion(run: _Run) -> tuple[LoopStatus, str]:
+    """Status and message of a run that reached its last tick (see :data:`COMPLETION_FAULTS`)."""
+    faulty = [f.name for f in Fault if f and f in COMPLETION_FAULTS]
+    counted = {n: run.counts[n] for n in faulty + ["OVERRUN"] if run.counts[n]}
+    text = ", ".join(f"{n} x{c}" for n, c in counted.items())
+    if any(run.counts[n] for n in faulty):
+        message = f"completed with faults: {text}"
+        if run.problem:
+            message += f" (last invalid answer: {run.problem})"
+        log.warning(message)
+        return LoopStatus.COMPLETED_WITH_FAULTS, message
+    return LoopStatus.COMPLETED, f"completed ({text}: the shifted previous plan applied)" if counted else "completed"
