@@ -89,6 +89,9 @@ MOVED: dict[str, tuple[str, str]] = {
     # the comparison of iterated K-BMPC with the bilinear NLP got its own module
     **{f"softkoop.mpc.iterated.{name}": (f"softkoop.mpc.nlp_gap.{name}", "0.2")
        for name in ("bilinear_cost", "bilinear_nlp", "PlanRecorder", "nlp_cost_gaps", "run_with_nlp_gaps")},
+    # one score type
+    "softkoop.analysis.evaluation.ModelScore": ("softkoop.analysis.score.Score", "0.2"),
+    "softkoop.analysis.ModelScore": ("softkoop.analysis.score.Score", "0.2"),
     # Playback answers with the controllers' own result type
     "softkoop.hardware.playback.PlaybackResult": ("softkoop.mpc.MPCResult", "0.2"),
     "softkoop.hardware.playback.PlaybackStatus": ("softkoop.mpc.SolveStatus", "0.2"),

@@ -179,5 +179,5 @@ def test_one_score_type_for_scoring_fitting_and_seeds():
     with pytest.raises(ValueError, match="expected one score per seed"):
         mean_over_seeds("x", [scored], [0, 1])
     import softkoop.analysis.evaluation as ev
-    with pytest.warns(DeprecationWarning, match="ModelScore is merged into Score"):
+    with pytest.warns(DeprecationWarning, match=r"ModelScore moved to softkoop\.analysis\.score\.Score"):
         assert ev.ModelScore is Score

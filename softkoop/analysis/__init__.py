@@ -14,20 +14,14 @@ Presentation (tables, plots, interactive figures, the scorecard page) lives in :
 the old names here (``softkoop.analysis.tables``, ``.plotting``, ``.score_tables``, ``.interactive``,
 ``.explorers``, ``use_book_style``, ``results_table``, ...) still work and warn.
 """
-from . import characterization, claims, evaluation, metrics, repeatability, results, tracking
+from . import characterization, claims, evaluation, metrics, repeatability, results, score, tracking
 from .._moved import moved_names
 from .evaluation import Score, compare_models, mean_over_seeds, score_models
 from .results import ResultRow, check_rows, read_results, write_results
 
-__all__ = ["characterization", "claims", "evaluation", "metrics", "repeatability", "results", "tracking",
+__all__ = ["characterization", "claims", "evaluation", "metrics", "repeatability", "results", "score", "tracking",
            "compare_models", "score_models", "mean_over_seeds", "Score", "ResultRow", "read_results", "write_results",
            "check_rows"]
 
 
-_moved_name = moved_names(__name__, resolve=True)
-
-
-def __getattr__(name: str):
-    if name == "ModelScore":
-        return getattr(evaluation, name)           # merged into Score; warns
-    return _moved_name(name)
+__getattr__ = moved_names(__name__, resolve=True)
