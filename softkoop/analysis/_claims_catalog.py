@@ -1,7 +1,7 @@
 """The catalogue of judged rows: row id -> the thesis's words, their place, the source and the rule.
 
 Every quote is copied exactly from the thesis's text (whitespace aside; checked by
-``tests/test_claims.py`` against the thesis when its text is available). Used by
+``tests/analysis/test_claims.py`` against the thesis when its text is available). Used by
 :mod:`softkoop.analysis.claims`; nothing here is computed.
 """
 from __future__ import annotations

@@ -10,7 +10,7 @@ import pytest
 from softkoop.analysis.claims import CLAIMS, Claim, judge, median_of, seed_agreement, describe_test
 from softkoop.analysis.results import ResultRow, check_rows, read_results, write_results
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CHAPTERS = sorted(p for p in (ROOT / "results").glob("*.json") if not p.name.startswith("bench_"))
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import nbformat
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 _spec = importlib.util.spec_from_file_location("book_lab", ROOT / "book" / "lab.py")
 lab = sys.modules.setdefault("book_lab", importlib.util.module_from_spec(_spec))
 _spec.loader.exec_module(lab)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-_spec = importlib.util.spec_from_file_location("book_check", Path(__file__).resolve().parents[1] / "book" / "check.py")
+_spec = importlib.util.spec_from_file_location("book_check", Path(__file__).resolve().parents[2] / "book" / "check.py")
 check = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(check)
 

@@ -6,7 +6,7 @@ import pytest
 import softkoop as sk
 from softkoop.loads import KLBMPC, KLMPC, LoadedBilinearKoopman, LoadedLinearKoopman, LoadObserver
 from softkoop.mpc import KBMPC, KMPC, Controller, MPCWeights, SolveStatus, check_controller
-from test_loads import LoadedPlant, _data
+from loaded_plant import LoadedPlant, _data
 
 W = MPCWeights(running=10.0, input=1e-3, rate=1e-2)
 

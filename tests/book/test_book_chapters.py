@@ -11,7 +11,7 @@ from pathlib import Path
 import nbformat
 import pytest
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 _spec = importlib.util.spec_from_file_location("book_chapters", ROOT / "book" / "chapters.py")  # build tooling
 chapters = sys.modules.setdefault("book_chapters", importlib.util.module_from_spec(_spec))
 _spec.loader.exec_module(chapters)

@@ -12,7 +12,7 @@ import pytest
 from jupyter_client.channels import AsyncZMQSocketChannel
 
 _spec = importlib.util.spec_from_file_location("book_notebooks",
-                                               Path(__file__).resolve().parents[1] / "book" / "_notebooks.py")
+                                               Path(__file__).resolve().parents[2] / "book" / "_notebooks.py")
 _notebooks = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_notebooks)
 POLL_SLICE, SlicedChannel, SlicedKernelClient = _notebooks.POLL_SLICE, _notebooks.SlicedChannel, _notebooks.SlicedKernelClient

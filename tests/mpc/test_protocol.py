@@ -11,7 +11,7 @@ from softkoop.loads import KLBMPC, KLMPC, LoadedBilinearKoopman, LoadedLinearKoo
 from softkoop.mpc import (KBMPC, KMPC, KNMPC, KNMPCLL, Controller, MPCResult, MPCWeights, OpenLoopPlan,
                           check_controller, subspace_mpc)
 from softkoop.mpc.closed_loop import run_closed_loop
-from test_loads import LoadedPlant, _data
+from loaded_plant import LoadedPlant, _data
 
 W = MPCWeights(running=10.0, input=1e-3)
 

@@ -17,7 +17,7 @@ import pytest
 
 from softkoop.analysis.results import read_results
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 _spec = importlib.util.spec_from_file_location("book_notebooks", ROOT / "book" / "_notebooks.py")
 _notebooks = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_notebooks)
