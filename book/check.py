@@ -21,6 +21,7 @@ With ``--if-available`` a machine without Chromium or Node gets a loud notice an
 from __future__ import annotations
 
 import argparse
+import fcntl
 import functools
 import hashlib
 import http.server
@@ -60,18 +61,24 @@ def find_chromium() -> str | None:
 
 
 def ensure_node_modules() -> Path:
-    """``npm ci`` the pinned puppeteer-core into ``book/_build/node`` (once)."""
+    """``npm ci`` the pinned puppeteer-core into ``book/_build/node`` (once).
+
+    Under an exclusive lock on ``book/_build/node/.install.lock``: the page check and the JupyterLab
+    check start side by side (``make book-check``), and two ``npm ci`` at once delete each other's
+    ``node_modules`` (seen on a fresh clone: "Cannot find module 'puppeteer-core'")."""
     marker = NODE_DIR / "node_modules" / "puppeteer-core" / "package.json"
     lock = BOOK / "check" / "package-lock.json"
     NODE_DIR.mkdir(parents=True, exist_ok=True)
     stamp = NODE_DIR / ".lock-copy"
-    if not marker.exists() or not stamp.exists() or stamp.read_text() != lock.read_text():
-        for f in ("package.json", "package-lock.json"):
-            shutil.copy(BOOK / "check" / f, NODE_DIR / f)
-        print("[check] npm ci (puppeteer-core, pinned in book/check/package-lock.json)", flush=True)
-        subprocess.run(["npm", "ci", "--no-audit", "--no-fund", "--loglevel=error"], cwd=NODE_DIR, check=True,
-                       env={**os.environ, "PUPPETEER_SKIP_DOWNLOAD": "1"})
-        stamp.write_text(lock.read_text())
+    with open(NODE_DIR / ".install.lock", "w") as guard:
+        fcntl.flock(guard, fcntl.LOCK_EX)          # the second caller waits, then finds the install done
+        if not marker.exists() or not stamp.exists() or stamp.read_text() != lock.read_text():
+            for f in ("package.json", "package-lock.json"):
+                shutil.copy(BOOK / "check" / f, NODE_DIR / f)
+            print("[check] npm ci (puppeteer-core, pinned in book/check/package-lock.json)", flush=True)
+            subprocess.run(["npm", "ci", "--no-audit", "--no-fund", "--loglevel=error"], cwd=NODE_DIR, check=True,
+                           env={**os.environ, "PUPPETEER_SKIP_DOWNLOAD": "1"})
+            stamp.write_text(lock.read_text())
     return NODE_DIR / "node_modules"
 
 

@@ -110,3 +110,33 @@ def test_a_passed_page_is_reused_only_while_its_html_static_files_and_check_are_
     check._static_digest.cache_clear()
     assert check.unchanged_passes({p: check.page_digest(p) for p in d}) == []
     check._static_digest.cache_clear()
+
+
+def test_two_checks_started_side_by_side_install_puppeteer_once(tmp_path, monkeypatch):
+    """The page check and the JupyterLab check run ensure_node_modules at the same time on a fresh
+    clone; two ``npm ci`` at once deleted each other's node_modules ("Cannot find module")."""
+    import subprocess
+    import threading
+    import time
+
+    node = tmp_path / "node"
+    monkeypatch.setattr(check, "NODE_DIR", node)
+    runs = []
+
+    def fake_npm(cmd, cwd, check, env):          # an install that takes a while, like npm ci
+        runs.append(cmd)
+        time.sleep(0.3)
+        pkg = Path(cwd) / "node_modules" / "puppeteer-core"
+        pkg.mkdir(parents=True, exist_ok=True)
+        (pkg / "package.json").write_text("{}")
+
+    monkeypatch.setattr(subprocess, "run", fake_npm)
+    found = []
+    threads = [threading.Thread(target=lambda: found.append(check.ensure_node_modules())) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(runs) == 1, f"npm ci ran {len(runs)} times"
+    assert found == [node / "node_modules"] * 2
+    assert (node / "node_modules" / "puppeteer-core" / "package.json").exists()
