@@ -163,11 +163,7 @@ def plot_tracking(path: Path, recording: dict, reference, ctrl, rate: float, tit
     if title:
         axes[0, 0].set_title(title, fontsize=9)
     fig.tight_layout()
-    from .._io import atomic_path
+    from ..report.plotting import save_figure
 
-    try:
-        with atomic_path(path) as tmp:
-            fig.savefig(tmp, format=Path(path).suffix[1:].lower())
-    finally:
-        plt.close(fig)
+    save_figure(fig, path)
     return path

@@ -20,7 +20,6 @@ from typing import Sequence
 
 import numpy as np
 
-from .._io import atomic_path
 from ..data.files import TrajectoryFileError, read_trajectory_files
 from ..data.trajectory import Trajectory
 from .config import ConfigError
@@ -150,10 +149,6 @@ def plot_rollouts(trials, scores, path, Ts: float | None = None) -> Path:
     axes[-1, 0].set_xlabel("t (s)" if Ts is not None else "step")
     axes[0, 0].legend(fontsize=7, loc="best")
     fig.tight_layout()
-    out = Path(path)
-    try:
-        with atomic_path(out) as tmp:
-            fig.savefig(tmp, format=out.suffix[1:].lower() or None)
-    finally:
-        plt.close(fig)
-    return out
+    from ..report.plotting import save_figure
+
+    return save_figure(fig, path)

@@ -17,11 +17,12 @@ from __future__ import annotations
 import contextlib
 import logging
 import warnings
+from pathlib import Path
 from typing import Any, Iterator, Sequence
 
 import numpy as np
 
-__all__ = ["BOOK_STYLE", "MAX_WIDTH_IN", "use_book_style", "short_warning", "book_style", "mark_lines",
+__all__ = ["BOOK_STYLE", "MAX_WIDTH_IN", "use_book_style", "short_warning", "book_style", "mark_lines", "save_figure",
            "plot_channels"]
 
 _log = logging.getLogger(__name__)
@@ -181,3 +182,31 @@ def plot_channels(ax: Any, x: Any, y: Any, labels: Sequence[str], *, ylabel: str
     if legend:
         ax.legend()
     return lines
+
+
+def save_figure(fig: Any, path: str | Path) -> Path:
+    """Write ``fig`` to ``path`` atomically (:func:`softkoop._io.atomic_path`; the format from the suffix)
+    and close it, also when writing fails.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+    path : str or Path
+        ``.svg``, ``.png``, ``.pdf``, ... (whatever matplotlib writes).
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
+    import matplotlib.pyplot as plt
+
+    from .._io import atomic_path
+
+    out = Path(path)
+    try:
+        with atomic_path(out) as tmp:
+            fig.savefig(tmp, format=out.suffix[1:].lower() or None)
+    finally:
+        plt.close(fig)
+    return out
