@@ -200,10 +200,15 @@ def _passes(rule: str, x: Any, value: Any) -> bool | None:
 
 def median_of(seeds: Mapping[str, Any] | Sequence[Any]) -> Any:
     """The median of the seeds' values (numbers; a failure such as ``"never"`` ranks above every number),
-    or the most common outcome (text only)."""
+    the most common outcome (text only), or for a ranking (each seed a mapping name -> number) the
+    mapping of each name's median over the seeds."""
     vals = list(seeds.values()) if isinstance(seeds, Mapping) else list(seeds)
     if not vals:
         raise ValueError("seeds: expected at least one value, received none")
+    if any(isinstance(v, Mapping) for v in vals):
+        if not all(isinstance(v, Mapping) and set(v) == set(vals[0]) for v in vals):
+            raise ValueError(f"seeds: expected every seed's value to be a mapping with the same names, received {vals!r}")
+        return {name: median_of([v[name] for v in vals]) for name in vals[0]}
     nums = [_num(v) for v in vals]
     if all(n is not None for n in nums):
         return statistics.median(nums)

@@ -84,6 +84,16 @@ def test_seeds_median_and_agreement(tmp_path):
     assert any("agree" in f for f in check_rows([bad]))
 
 
+def test_a_ranking_over_seeds_is_judged_on_each_name_s_median(tmp_path):
+    claims = {"r": Claim("q", "p", "thesis text", "ranking", (("a", "b"), ("c",)), randomized=True)}
+    seeds = {"0": {"a": 1.0, "b": 2.0, "c": 3.0}, "1": {"a": 4.0, "b": 1.0, "c": 2.0}, "2": {"a": 1.5, "b": 1.0, "c": 5.0}}
+    out = read_results(write_results("c", [ResultRow("r", "order", None, None, "mm", seeds=seeds)], tmp_path,
+                                     claims=claims))[0]
+    assert out["ours"] == {"a": 1.5, "b": 1.0, "c": 3.0} and out["holds"] is True and out["agree"] == [2, 3]
+    with pytest.raises(ValueError, match="seeds: expected every seed's value to be a mapping with the same names"):
+        median_of([{"a": 1.0}, {"b": 2.0}])
+
+
 def test_a_verdict_must_follow_from_the_test(tmp_path):
     claims = {"x": Claim("q", "p", "thesis text", "more than", 2.0)}
     with pytest.raises(ValueError, match=r"holds: row 'x' says True but its test \(> 2\) gives False"):
